@@ -1,0 +1,123 @@
+"""``python -m autopilot``: a small PX4-compatible flight controller for the quadpath simulator."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+
+from airframes import DEFAULT_AIRFRAME, load_airframe
+from autopilot.flight_controller import FlightController
+from autopilot.links import Link
+from autopilot.params import GAINS_FILE, ParamStore, flight_params, load_gains
+from wire.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE, open_session
+from wire.geodesy import Home
+from wire.mavlink import COMP_AUTOPILOT, LOOPBACK, UdpEndpoint, mavlink
+
+log = logging.getLogger("autopilot")
+
+
+def port_pair(text: str) -> tuple[int, int]:
+    """'BIND:REMOTE' ports, both on 127.0.0.1."""
+    try:
+        bind, remote = (int(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected BIND:REMOTE ports, not {text!r}") from None
+    return bind, remote
+
+
+def param_assignment(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, not {text!r}")
+    return name.strip(), float(value)
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="python -m autopilot", description=__doc__)
+    ap.add_argument("--sim-port", type=int, default=4560, help="simulator UDP port on 127.0.0.1")
+    ap.add_argument("--gcs", type=port_pair, default=(18570, 14550), help="GCS link BIND:REMOTE (18570:14550)")
+    ap.add_argument("--api", type=port_pair, default=(14580, 14540), help="API link BIND:REMOTE (14580:14540)")
+    ap.add_argument("--endpoint", type=port_pair, action="append", default=[],
+                    help="extra GCS-style link BIND:REMOTE (repeatable)")
+    ap.add_argument("--gcs-streams", choices=("default", "heartbeat"), default="default",
+                    help="telemetry on the GCS link: PX4's defaults, or HEARTBEAT only")
+    ap.add_argument("--airframe", default=DEFAULT_AIRFRAME, help="airframe name or .toml file")
+    ap.add_argument("--gains", default=str(GAINS_FILE), help="controller gains file (Table 3)")
+    ap.add_argument("--home", type=Home.parse, default=Home(), help="lat,lon,alt of the local origin")
+    ap.add_argument("--system-id", type=int, default=1)
+    ap.add_argument("--param", type=param_assignment, action="append", default=[],
+                    help="NAME=VALUE parameter at boot (repeatable)")
+    ap.add_argument("--lockstep-wait-client", type=float, default=0.0, metavar="S",
+                    help="hold simulated time at 0 until a lockstep client registers (at most S wall s)")
+    ap.add_argument("--lockstep-timeout", type=float, default=2.0, metavar="S",
+                    help="wall seconds to wait for a lockstep answer before dropping the client")
+    ap.add_argument("--ground-truth-hz", type=float, default=10.0,
+                    help="rate to ask of the simulator's HIL_STATE_QUATERNION (0 = off)")
+    ap.add_argument("--vehicle", default=DEFAULT_VEHICLE, help="name in the zenoh keys")
+    ap.add_argument("--zenoh-connect", action="append", default=None, help="zenoh endpoint(s) to connect to")
+    ap.add_argument("--no-zenoh", action="store_true")
+    ap.add_argument("--log-level", default="INFO")
+    args = ap.parse_args(argv)
+    if not 1 <= args.system_id <= 254:
+        ap.error("--system-id must be within 1..254")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s autopilot %(levelname)s %(message)s")
+    try:
+        airframe = load_airframe(args.airframe)
+        params = ParamStore(load_gains(args.gains) + flight_params(airframe.hover_percent, args.system_id))
+    except (ValueError, OSError) as exc:
+        log.error("%s", exc)
+        return 2
+    for name, value in args.param:
+        ok, reason = params.set(name, value)
+        if not ok:
+            log.error("--param %s: %s", name, reason)
+            return 2
+    try:
+        hil = UdpEndpoint(None, (LOOPBACK, args.sim_port), args.system_id, COMP_AUTOPILOT, latch=False, name="hil")
+        links = [Link("gcs", UdpEndpoint((LOOPBACK, args.gcs[0]), (LOOPBACK, args.gcs[1]), args.system_id,
+                                         COMP_AUTOPILOT, name="gcs"), "normal"),
+                 Link("api", UdpEndpoint((LOOPBACK, args.api[0]), (LOOPBACK, args.api[1]), args.system_id,
+                                         COMP_AUTOPILOT, name="api"), "onboard")]
+        if args.gcs_streams == "heartbeat":
+            links[0].keep_only({mavlink.MAVLINK_MSG_ID_HEARTBEAT})
+        for i, (bind, remote) in enumerate(args.endpoint):
+            links.append(Link(f"extra{i}", UdpEndpoint((LOOPBACK, bind), (LOOPBACK, remote), args.system_id,
+                                                       COMP_AUTOPILOT, name=f"extra{i}"), "normal"))
+    except OSError as exc:
+        log.error("cannot open the MAVLink links: %s", exc)
+        return 2
+    session = None
+    if not args.no_zenoh:
+        session = open_session(connect=args.zenoh_connect or [DEFAULT_ENDPOINT])
+    fc = FlightController(airframe, params, args.home, hil, links, args.system_id,
+                          lockstep_wait_s=args.lockstep_wait_client, lockstep_timeout_s=args.lockstep_timeout,
+                          ground_truth_hz=args.ground_truth_hz, session=session, vehicle=args.vehicle)
+
+    def stop(signum, _frame):
+        log.info("signal %d: stopping", signum)
+        fc.stop = True
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    log.info("autopilot: sim 127.0.0.1:%d, links %s", args.sim_port,
+             ", ".join(f"{ln.name} {ln.endpoint.local_port}->{ln.endpoint.remote[1]}" for ln in links))
+    try:
+        fc.run()
+    finally:
+        for link in links:
+            link.endpoint.close()
+        hil.close()
+        if session is not None:
+            session.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

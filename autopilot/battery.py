@@ -1,0 +1,33 @@
+"""A simple battery: a 4S LiPo whose current follows the motor commands (enough for BATTERY_STATUS
+and SYS_STATUS to tell a pilot something true about the flight's energy)."""
+
+from __future__ import annotations
+
+
+class Battery:
+    def __init__(self, cells: int = 4, capacity_mah: float = 5000.0, full_cell_v: float = 4.2,
+                 empty_cell_v: float = 3.5, resistance_ohm: float = 0.02, max_current_a: float = 60.0,
+                 idle_current_a: float = 0.4):
+        self.cells = cells
+        self.capacity_mah = capacity_mah
+        self.full_cell_v, self.empty_cell_v = full_cell_v, empty_cell_v
+        self.resistance = resistance_ohm
+        self.max_current = max_current_a
+        self.idle_current = idle_current_a
+        self.consumed_mah = 0.0
+        self.current = idle_current_a
+
+    def update(self, motor_percent, dt: float) -> None:
+        # Propeller power grows with rpm³, current roughly with throttle^1.5 for a fixed voltage.
+        load = sum((max(m, 0.0) / 100.0) ** 1.5 for m in motor_percent) / 4.0
+        self.current = self.idle_current + self.max_current * load
+        self.consumed_mah += self.current * dt / 3.6
+
+    @property
+    def remaining_percent(self) -> float:
+        return max(0.0, 100.0 * (1.0 - self.consumed_mah / self.capacity_mah))
+
+    @property
+    def voltage(self) -> float:
+        cell = self.empty_cell_v + (self.full_cell_v - self.empty_cell_v) * self.remaining_percent / 100.0
+        return self.cells * cell - self.resistance * self.current

@@ -1,0 +1,360 @@
+"""Arming, flight modes, failsafes and the land detector (a small PX4 commander + navigator).
+
+Each control tick ``update`` turns the mode and the latest setpoints into a ``Demand`` for the
+controllers: motors off, motors idle, a target for the Table 3 cascade, or a thrust/torque setpoint
+passed straight to the mixer (offboard actuator control).  All timers run on simulated time.
+
+Modes (PX4 names): POSCTL and AUTO.LOITER hold a position (there is no RC), AUTO.TAKEOFF climbs on a
+ramp and then holds, AUTO.LAND descends at MPC_LAND_SPEED, AUTO.RTL climbs, returns and lands,
+AUTO.MISSION flies the uploaded mission, OFFBOARD follows SET_POSITION_TARGET_LOCAL_NED or
+SET_ACTUATOR_CONTROL_TARGET.  Offboard loss (no setpoint for COM_OF_LOSS_T): hold for
+QP_OFB_HOLD_T, then land; landed vehicles disarm after COM_DISARM_LAND.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from enum import IntEnum
+from typing import Callable, NamedTuple
+
+from autopilot.cascade import CascadeTarget
+from autopilot.estimator import Estimate
+from autopilot.params import ParamStore
+from autopilot.setpoints import MotionSetpoint
+from wire.mavlink import mavlink
+from wire.px4 import FlightMode
+from wire.records import ThrustTorque
+
+log = logging.getLogger(__name__)
+
+ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
+DENIED = mavlink.MAV_RESULT_DENIED
+TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+
+INFO, WARNING, CRITICAL = mavlink.MAV_SEVERITY_INFO, mavlink.MAV_SEVERITY_WARNING, mavlink.MAV_SEVERITY_CRITICAL
+
+LANDED_SPEED = 0.1  # m/s: below this, and on the ground or pushing down, the vehicle has landed
+LANDED_TIME = 0.5  # s the landed condition must hold
+LIFTOFF_HEIGHT = 0.1  # m above the ground altitude: airborne
+TAKEOFF_REACHED = 0.1  # m from the take-off altitude: take-off done
+FORCE_MAGIC = 21196  # ARM_DISARM param2 that forces
+
+
+class LandedState(IntEnum):
+    """MAV_LANDED_STATE."""
+
+    UNDEFINED = 0
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
+
+
+class Demand(NamedTuple):
+    """What the controllers do this tick: kind is "off", "idle", "cascade" or "thrust-torque"."""
+
+    kind: str
+    target: CascadeTarget | ThrustTorque | None = None
+
+
+OFF = Demand("off")
+IDLE = Demand("idle")
+
+
+class Commander:
+    def __init__(self, params: ParamStore, notify: Callable[[int, str], None]):
+        self.params = params
+        self.notify = notify
+        self.armed = False
+        self.mode = FlightMode.LOITER
+        self.landed = True
+        self.ground_altitude = 0.0
+        self.failsafe: str | None = None
+        self.mission = None  # autopilot.mission.MissionRunner, set by the flight controller
+        self.home_xy = (0.0, 0.0)
+        self._hold: tuple[float, float, float, float] | None = None  # x, y, z, ψ (paper)
+        self._takeoff: tuple[float, float, float, float] | None = None
+        self._ramp_z = 0.0
+        self._land_xy: tuple[float, float] | None = None
+        self._land_yaw = 0.0
+        self._offboard = None  # MotionSetpoint | ThrustTorque
+        self._offboard_t = -math.inf
+        self._offboard_ref: list[float] | None = None  # [x, y, z, ψ] latched for missing components
+        self._failsafe_t = 0.0
+        self._armed_t = 0.0
+        self._landed_t = 0.0
+        self._landed_candidate_t: float | None = None
+        self._took_off = False
+        self._rtl_phase = ""
+        self.reset_controllers = False  # read and cleared by the flight controller
+
+    # --- commands -------------------------------------------------------------------------------
+    def arm(self, t: float, est: Estimate | None, force: bool = False) -> int:
+        if self.armed:
+            return ACCEPTED
+        if est is None:
+            self.notify(CRITICAL, "Arming denied: no state estimate")
+            return DENIED
+        if not force:
+            if not self.landed:
+                self.notify(CRITICAL, "Arming denied: not landed")
+                return DENIED
+            if self.mode in (FlightMode.LAND, FlightMode.RTL):
+                self.notify(CRITICAL, f"Arming denied: {self.mode.label}")
+                return DENIED
+            if self.mode == FlightMode.OFFBOARD and not self.offboard_alive(t):
+                self.notify(CRITICAL, "Arming denied: no offboard setpoints")
+                return DENIED
+        self.armed = True
+        self._armed_t = t
+        self._took_off = False
+        self.failsafe = None
+        self.reset_controllers = True
+        s = est.state
+        if self._hold is None or self.landed:
+            self._hold = (s.x, s.y, s.z, s.psi)
+        self.notify(INFO, "Armed")
+        return ACCEPTED
+
+    def disarm(self, t: float, force: bool = False, reason: str = "") -> int:
+        if not self.armed:
+            return ACCEPTED
+        if not self.landed and not force:
+            self.notify(CRITICAL, "Disarming denied: in air")
+            return DENIED
+        self.armed = False
+        self.failsafe = None
+        if self.mode in (FlightMode.LAND, FlightMode.RTL, FlightMode.TAKEOFF):
+            self.mode = FlightMode.LOITER
+        self.notify(INFO, f"Disarmed{': ' + reason if reason else ''}")
+        return ACCEPTED
+
+    def set_mode(self, mode: FlightMode, t: float, est: Estimate | None) -> int:
+        if mode == self.mode:
+            return ACCEPTED
+        if est is None:
+            return TEMPORARILY_REJECTED
+        if mode == FlightMode.OFFBOARD and not self.offboard_alive(t):
+            self.notify(CRITICAL, "Offboard denied: no setpoint stream")
+            return DENIED
+        if mode == FlightMode.TAKEOFF:
+            return self.takeoff(t, est, None, None)
+        if mode == FlightMode.MISSION and (self.mission is None or not self.mission.has_items):
+            self.notify(CRITICAL, "Mission denied: no mission")
+            return DENIED
+        self._enter(mode, t, est)
+        return ACCEPTED
+
+    def takeoff(self, t: float, est: Estimate | None, altitude: float | None, yaw: float | None) -> int:
+        """AUTO.TAKEOFF to ``altitude`` (m above home; None = MIS_TAKEOFF_ALT), ψ ``yaw`` (None = now)."""
+        if est is None:
+            return TEMPORARILY_REJECTED
+        if not self.armed:
+            self.notify(CRITICAL, "Takeoff denied: disarmed")
+            return DENIED
+        s = est.state
+        target_z = self.params["MIS_TAKEOFF_ALT"] if altitude is None else altitude
+        if not math.isfinite(target_z) or target_z <= s.z - 1e-6 and self.landed:
+            self.notify(CRITICAL, "Takeoff denied: altitude below the vehicle")
+            return DENIED
+        self._takeoff = (s.x, s.y, target_z, s.psi if yaw is None else yaw)
+        self._ramp_z = s.z
+        self._switch(FlightMode.TAKEOFF)
+        return ACCEPTED
+
+    def land(self, t: float, est: Estimate | None) -> int:
+        if est is None:
+            return TEMPORARILY_REJECTED
+        self._enter(FlightMode.LAND, t, est)
+        return ACCEPTED
+
+    def reposition(self, t: float, est: Estimate | None, x: float | None, y: float | None, z: float | None,
+                   yaw: float | None) -> int:
+        """DO_REPOSITION: hold at a new place (components left None keep the current ones)."""
+        if est is None or not self.armed or self.landed:
+            return DENIED
+        s = est.state
+        hx, hy, hz, hpsi = self._hold or (s.x, s.y, s.z, s.psi)
+        self._switch(FlightMode.LOITER)
+        self._hold = (hx if x is None else x, hy if y is None else y, hz if z is None else z,
+                      hpsi if yaw is None else yaw)
+        return ACCEPTED
+
+    def offboard_setpoint(self, setpoint: MotionSetpoint | ThrustTorque, t: float) -> None:
+        """Every valid setpoint is proof of life; it steers only in OFFBOARD."""
+        if type(setpoint) is not type(self._offboard):
+            self._offboard_ref = None
+        self._offboard = setpoint
+        self._offboard_t = t
+
+    def offboard_alive(self, t: float) -> bool:
+        return self._offboard is not None and t - self._offboard_t <= self.params["COM_OF_LOSS_T"]
+
+    # --- mode switching -------------------------------------------------------------------------
+    def _switch(self, mode: FlightMode) -> None:
+        if mode != self.mode:
+            self.mode = mode
+            self.notify(INFO, f"Mode {mode.label}")
+
+    def _enter(self, mode: FlightMode, t: float, est: Estimate) -> None:
+        s = est.state
+        if mode in (FlightMode.LOITER, FlightMode.POSCTL):
+            self._hold = (s.x, s.y, s.z, s.psi)
+        elif mode == FlightMode.LAND:
+            self._land_xy, self._land_yaw, self._ramp_z = (s.x, s.y), s.psi, s.z
+        elif mode == FlightMode.OFFBOARD:
+            self._offboard_ref = None
+            self.failsafe = None
+        elif mode == FlightMode.RTL:
+            self._rtl_phase = "climb"
+            self._hold = (s.x, s.y, max(s.z, self.params["RTL_RETURN_ALT"]), s.psi)
+        elif mode == FlightMode.MISSION:
+            self.mission.start(t, s)
+        self._switch(mode)
+
+    # --- every tick -----------------------------------------------------------------------------
+    def update(self, t: float, est: Estimate | None, dt: float) -> Demand:
+        if est is None or not self.armed:
+            if est is not None:
+                self._detect_landing(t, est, None)
+            return OFF
+        s = est.state
+        self._failsafes(t, est)
+        if not self.armed:
+            return OFF
+        demand = self._demand(t, est, dt)
+        self._detect_landing(t, est, demand)
+        if self.landed:
+            if self.mode == FlightMode.TAKEOFF or (self.mode == FlightMode.OFFBOARD and demand.kind != "idle"):
+                return demand  # trying to leave the ground
+            if self.mode == FlightMode.MISSION and self.mission is not None and self.mission.wants_climb(s):
+                return demand
+            return IDLE
+        return demand
+
+    def _failsafes(self, t: float, est: Estimate) -> None:
+        p = self.params
+        if self.mode == FlightMode.OFFBOARD and not self.offboard_alive(t):
+            self.failsafe, self._failsafe_t = "offboard-loss", t
+            self.notify(CRITICAL, "Failsafe: offboard lost, holding")
+            self._enter(FlightMode.LOITER, t, est)
+        if self.failsafe == "offboard-loss" and self.mode == FlightMode.LOITER \
+                and t - self._failsafe_t >= p["QP_OFB_HOLD_T"] and not self.landed:
+            self.notify(CRITICAL, "Failsafe: landing")
+            self._enter(FlightMode.LAND, t, est)
+        if self.landed:
+            limit = p["COM_DISARM_LAND"] if self._took_off else p["COM_DISARM_PRFLT"]
+            since = self._landed_t if self._took_off else self._armed_t
+            busy = self.mode == FlightMode.TAKEOFF or (self.mode == FlightMode.OFFBOARD and self.offboard_alive(t))
+            if limit >= 0 and t - since >= limit and not busy:
+                self.disarm(t, reason="landed" if self._took_off else "no takeoff")
+
+    def _demand(self, t: float, est: Estimate, dt: float) -> Demand:
+        s = est.state
+        mode = self.mode
+        if mode == FlightMode.TAKEOFF:
+            x, y, z, yaw = self._takeoff
+            self._ramp_z = min(self._ramp_z + self.params["MPC_TKO_SPEED"] * dt, z)
+            if abs(s.z - z) < TAKEOFF_REACHED:
+                self._hold = self._takeoff
+                self._switch(FlightMode.LOITER)
+            return Demand("cascade", CascadeTarget("position", x, y, self._ramp_z, yaw))
+        if mode == FlightMode.LAND:
+            self._ramp_z -= self.params["MPC_LAND_SPEED"] * dt
+            x, y = self._land_xy
+            return Demand("cascade", CascadeTarget("position", x, y, self._ramp_z, self._land_yaw))
+        if mode == FlightMode.OFFBOARD:
+            return self._offboard_demand(s, dt)
+        if mode == FlightMode.RTL:
+            return self._rtl_demand(t, est)
+        if mode == FlightMode.MISSION and self.mission is not None:
+            step = self.mission.update(t, s, dt)
+            if step == "land":
+                self._enter(FlightMode.LAND, t, est)
+                return self._demand(t, est, dt)
+            if step == "rtl":
+                self._enter(FlightMode.RTL, t, est)
+                return self._demand(t, est, dt)
+            if step == "done":
+                self._enter(FlightMode.LOITER, t, est)
+                return self._demand(t, est, dt)
+            return Demand("cascade", step)
+        x, y, z, yaw = self._hold or (s.x, s.y, s.z, s.psi)
+        return Demand("cascade", CascadeTarget("position", x, y, z, yaw))
+
+    def _rtl_demand(self, t: float, est: Estimate) -> Demand:
+        s = est.state
+        hx, hy = self.home_xy
+        x, y, z, yaw = self._hold
+        if self._rtl_phase == "climb" and s.z >= z - 0.3:
+            self._rtl_phase = "return"
+            self._hold = (hx, hy, z, yaw)
+        elif self._rtl_phase == "return" and math.hypot(s.x - hx, s.y - hy) < self.params["NAV_ACC_RAD"]:
+            self._enter(FlightMode.LAND, t, est)
+            return self._demand(t, est, 0.0)
+        x, y, z, yaw = self._hold
+        return Demand("cascade", CascadeTarget("position", x, y, z, yaw))
+
+    def _offboard_demand(self, s, dt: float) -> Demand:
+        sp = self._offboard
+        if isinstance(sp, ThrustTorque):
+            return Demand("thrust-torque", sp)
+        ref = self._offboard_ref
+        if ref is None:
+            ref = self._offboard_ref = [s.x, s.y, s.z, s.psi]
+        if sp.altitude is not None:
+            ref[2] = sp.altitude
+        elif sp.climb_rate is not None:
+            ref[2] += sp.climb_rate * dt
+        if sp.yaw is not None:
+            ref[3] = sp.yaw
+        elif sp.yaw_rate is not None:
+            ref[3] += sp.yaw_rate * dt
+        if sp.position_xy is not None:
+            ref[0], ref[1] = sp.position_xy
+            ff = sp.velocity_xy if sp.velocity_xy is not None and sp.velocity_frame == "world" else (0.0, 0.0)
+            return Demand("cascade", CascadeTarget("position", ref[0], ref[1], ref[2], ref[3], ff[0], ff[1]))
+        if sp.velocity_xy is not None:
+            ref[0], ref[1] = s.x, s.y  # hold here if the velocity stream stops commanding x, y
+            kind = "velocity-body" if sp.velocity_frame == "body" else "velocity-world"
+            return Demand("cascade", CascadeTarget(kind, sp.velocity_xy[0], sp.velocity_xy[1], ref[2], ref[3]))
+        return Demand("cascade", CascadeTarget("position", ref[0], ref[1], ref[2], ref[3]))
+
+    # --- land detector --------------------------------------------------------------------------
+    def _detect_landing(self, t: float, est: Estimate, demand: Demand | None) -> None:
+        s = est.state
+        height = s.z - self.ground_altitude
+        if self.landed:
+            if self.armed and height > LIFTOFF_HEIGHT:
+                self.landed = False
+                self._took_off = True
+                self._landed_candidate_t = None
+            return
+        slow = s.speed() < LANDED_SPEED
+        # Landing on something higher than home: only AUTO.LAND keeps pushing down past the vehicle;
+        # a hovering vehicle at the top of an overshoot is slow too, but not landed.
+        pushing_down = (self.mode == FlightMode.LAND and demand is not None and demand.kind == "cascade"
+                        and demand.target.z < s.z - 0.3)
+        if slow and (height < LIFTOFF_HEIGHT or pushing_down or not self.armed):
+            if self._landed_candidate_t is None:
+                self._landed_candidate_t = t
+            elif t - self._landed_candidate_t >= LANDED_TIME:
+                self.landed = True
+                self.ground_altitude = s.z
+                self._landed_t = t
+                self.reset_controllers = True
+                if self.armed:
+                    self.notify(INFO, "Landing detected")
+        else:
+            self._landed_candidate_t = None
+
+    @property
+    def landed_state(self) -> LandedState:
+        if self.landed:
+            return LandedState.ON_GROUND
+        if self.mode == FlightMode.TAKEOFF:
+            return LandedState.TAKEOFF
+        if self.mode == FlightMode.LAND:
+            return LandedState.LANDING
+        return LandedState.IN_AIR

@@ -1,0 +1,358 @@
+"""The flight controller: the autopilot's one loop, driven by the simulator's clock.
+
+Each HIL_SENSOR is a control tick at its time_usec (PX4's lockstep: that timestamp *is* the clock):
+
+    estimate  ->  telemetry due now (the lockstep sample among it)
+              ->  wait for the lockstep client's answers due by now, apply them
+              ->  commander (modes, failsafes)  ->  cascade / allocator  ->  HIL_ACTUATOR_CONTROLS
+
+Messages from ground stations and SDKs are handled as they arrive, between ticks; messages from the
+registered lockstep client are held and applied at the tick they are due (autopilot.lockstep).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import select
+import time
+
+from airframes import Airframe
+from autopilot.battery import Battery
+from autopilot.cascade import CascadeTarget, Table3Cascade
+from autopilot.commander import Commander
+from autopilot.commands import CommandHandler
+from autopilot.estimator import GroundTruthEstimator
+from autopilot.links import Link
+from autopilot.lockstep import LockstepClient
+from autopilot.mission import MissionRunner
+from autopilot.mission_transfer import MissionTransfer
+from autopilot.mixer import ThrustTorqueAllocator
+from autopilot.params import ParamProtocol, ParamStore
+from autopilot.setpoints import SetpointRejected, decode_actuator_target, decode_position_target
+from autopilot.telemetry import Telemetry, heartbeat
+from wire.bus import autopilot_status_key
+from wire.geodesy import Home
+from wire.mavlink import UdpEndpoint, mavlink
+from wire.px4 import decode_custom_mode
+
+log = logging.getLogger(__name__)
+M = mavlink
+
+VERSION = (0, 1, 0)
+CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
+HIL_PERIOD_US = 4000  # nominal; the real step is read from consecutive HIL_SENSOR times
+STALLED_HEARTBEAT_S = 1.0  # wall seconds without a tick before heartbeats go out on wall time
+
+
+class FlightController:
+    def __init__(self, airframe: Airframe, params: ParamStore, home: Home, hil: UdpEndpoint, links: list[Link],
+                 system_id: int = 1, lockstep_wait_s: float = 0.0, lockstep_timeout_s: float = 2.0,
+                 ground_truth_hz: float = 10.0, session=None, vehicle: str = "quad"):
+        self.airframe = airframe
+        self.params = params
+        self.home = home
+        self.hil = hil
+        self.links = links
+        self.system_id = system_id
+        self.component_id = M.MAV_COMP_ID_AUTOPILOT1
+        self.lockstep_wait_s = lockstep_wait_s
+        self.lockstep_timeout_s = lockstep_timeout_s
+        self.ground_truth_hz = ground_truth_hz
+        self.estimator = GroundTruthEstimator(airframe.gravity)
+        self.estimate = None
+        self.commander = Commander(params, self.notify)
+        self.cascade = Table3Cascade(params, airframe)
+        self.allocator = ThrustTorqueAllocator(airframe)
+        self.battery = Battery()
+        self.mission = MissionRunner(params, home, self._item_reached)
+        self.commander.mission = self.mission
+        self.telemetry = Telemetry(self)
+        self.commands = CommandHandler(self)
+        self.param_protocol = ParamProtocol(params, system_id, self.component_id,
+                                            lambda text: self.notify(M.MAV_SEVERITY_WARNING, text))
+        self.mission_transfer = MissionTransfer(self)
+        self.lockstep: LockstepClient | None = None
+        self._lockstep_link: Link | None = None
+        self.time_us = 0
+        self.last_tick_us: int | None = None
+        self.pending_tick = None
+        self.motor_percent = [0.0, 0.0, 0.0, 0.0]
+        self.cascade_target: CascadeTarget | None = None
+        self.load_percent = 0.0
+        self.stop = False
+        self._started_wall = time.perf_counter()
+        self._last_tick_wall = time.perf_counter()
+        self._last_wall_heartbeat = 0.0
+        self._after_ack: list = []
+        self._current_sender = None
+        self._last_actuators = None
+        self._rejected_setpoints = 0
+        self._said = set()
+        self._status_pub = session.declare_publisher(autopilot_status_key(vehicle)) if session is not None else None
+        self._status_every_us = 100_000
+        self._next_status_us = 0
+        params.on_change(self._param_changed)
+
+    # --- small services -------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        return self.time_us * 1e-6
+
+    def notify(self, severity: int, text: str) -> None:
+        """A STATUSTEXT on every link (and the log): events a pilot must see."""
+        log.log(logging.WARNING if severity <= M.MAV_SEVERITY_WARNING else logging.INFO, "%s", text)
+        msg = M.MAVLink_statustext_message(severity, text[:50].encode())
+        for link in self.links:
+            link.endpoint.send(msg)
+
+    def notify_once(self, key: str, severity: int, text: str) -> None:
+        if key not in self._said:
+            self._said.add(key)
+            self.notify(severity, text)
+
+    def prearm_ok(self) -> bool:
+        return self.estimate is not None and (self.commander.landed or self.commander.armed)
+
+    def autopilot_version(self):
+        major, minor, patch = VERSION
+        sw = (major << 24) | (minor << 16) | (patch << 8) | M.FIRMWARE_VERSION_TYPE_DEV
+        return M.MAVLink_autopilot_version_message(CAPABILITIES, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
+                                                   0, 0, self.system_id, [0] * 18)
+
+    def after_ack(self, link: Link, msg) -> None:
+        self._after_ack.append((link, msg))
+
+    def after_command(self, cmd, result) -> None:
+        for link, msg in self._after_ack:
+            link.endpoint.send(msg)
+        self._after_ack.clear()
+
+    def _item_reached(self, seq: int) -> None:
+        for link in self.links:
+            link.endpoint.send(M.MAVLink_mission_item_reached_message(seq))
+
+    def _param_changed(self, name: str, value: float) -> None:
+        if name == "QP_LINK_LAT_MS" and self.lockstep is not None:
+            self.lockstep.latency_us = int(round(value * 1000))
+
+    # --- lockstep client ------------------------------------------------------------------------
+    def register_lockstep_client(self, link: Link, interval_us: int) -> int:
+        _, addr = self._current_sender
+        self.lockstep = LockstepClient(addr, M.MAVLINK_MSG_ID_ODOMETRY, interval_us,
+                                       int(round(self.params["QP_LINK_LAT_MS"] * 1000)))
+        self._lockstep_link = link
+        start = self.time_us if self.last_tick_us is None else self.last_tick_us + 1
+        link.set_interval(M.MAVLINK_MSG_ID_ODOMETRY, interval_us, start, aligned=True)
+        log.info("lockstep client %s:%d registered on %s (ODOMETRY every %d µs)", *addr, link.name, interval_us)
+        return M.MAV_RESULT_ACCEPTED
+
+    def unregister_lockstep_client(self, reason: str) -> None:
+        client = self.lockstep
+        if client is None:
+            return
+        self.lockstep, link = None, self._lockstep_link
+        self._lockstep_link = None
+        log.info("lockstep client left (%s): %d answers, %d misses", reason, client.answered, client.misses)
+        for msg in client.drain():
+            self._handle(link, msg, client.address)
+
+    def _wait_for_answers(self, tick_us: int) -> None:
+        client, link = self.lockstep, self._lockstep_link
+        if client is None or not client.waiting_for(tick_us):
+            return
+        deadline = time.perf_counter() + self.lockstep_timeout_s
+        sock = link.endpoint.sock
+        while self.lockstep is client and client.waiting_for(tick_us):
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0.0:
+                client.misses += 1
+                self.notify(M.MAV_SEVERITY_CRITICAL, "Offboard client stopped answering")
+                self.unregister_lockstep_client("no answer")
+                return
+            if select.select([sock], [], [], remaining)[0]:
+                for msg, addr in link.endpoint.receive_with_sender():
+                    self._route(link, msg, addr)
+
+    # --- message routing ------------------------------------------------------------------------
+    def _route(self, link: Link, msg, addr) -> None:
+        client = self.lockstep
+        if client is not None and link is self._lockstep_link and addr == client.address:
+            client.receive(msg)  # applied at the tick it is due
+        else:
+            self._handle(link, msg, addr)
+
+    def _handle(self, link: Link, msg, addr) -> None:
+        self._current_sender = (link, addr)
+        kind = msg.get_type()
+        try:
+            if kind in ("COMMAND_LONG", "COMMAND_INT"):
+                self.commands.handle(msg, link)
+            elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+                if self._for_us(msg):
+                    self.commander.offboard_setpoint(decode_position_target(msg), self.t)
+            elif kind == "SET_ACTUATOR_CONTROL_TARGET":
+                if self._for_us(msg):
+                    self.commander.offboard_setpoint(decode_actuator_target(msg, self.airframe), self.t)
+            elif kind.startswith("PARAM_"):
+                for reply in self.param_protocol.handle(msg) or []:
+                    for out in self.links:  # PARAM_VALUE is broadcast to every link
+                        out.endpoint.send(reply)
+            elif kind.startswith("MISSION_"):
+                self.mission_transfer.handle(link, msg)
+            elif kind == "TIMESYNC":
+                if msg.tc1 == 0:
+                    link.endpoint.send(M.MAVLink_timesync_message(self.time_us * 1000, msg.ts1))
+            elif kind == "SET_MODE":
+                if msg.target_system == self.system_id:
+                    mode = decode_custom_mode(msg.custom_mode)
+                    if mode is not None:
+                        self.commander.set_mode(mode, self.t, self.estimate)
+        except SetpointRejected as why:
+            self._rejected_setpoints += 1
+            self.notify_once(f"setpoint:{why}", M.MAV_SEVERITY_WARNING, f"Setpoint refused: {why}")
+        except Exception:  # DESIGN §9: nothing from the network may stop the loop
+            log.exception("dropped a %s", kind)
+        finally:
+            self._current_sender = None
+
+    def _for_us(self, msg) -> bool:
+        return msg.target_system in (0, self.system_id) and msg.target_component in (0, self.component_id)
+
+    # --- HIL ------------------------------------------------------------------------------------
+    def _on_hil(self, msg) -> None:
+        kind = msg.get_type()
+        if kind == "ODOMETRY":
+            self.estimator.on_odometry(msg)
+        elif kind == "HIL_SENSOR":
+            if self.last_tick_us is not None and msg.time_usec <= self.last_tick_us:
+                if msg.time_usec == self.last_tick_us and self._last_actuators is not None:
+                    self.hil.send(self._last_actuators)  # the simulator missed our answer
+                return
+            self.estimator.on_accel(msg.xacc, msg.yacc, msg.zacc)
+            self.pending_tick = msg
+
+    def _ready_for_tick(self) -> bool:
+        if self.pending_tick is None:
+            return False
+        if self.last_tick_us is None and self.lockstep is None and self.lockstep_wait_s > 0:
+            return time.perf_counter() - self._started_wall >= self.lockstep_wait_s  # hold t = 0 for a client
+        return True
+
+    def tick(self) -> None:
+        """One control tick.  Only what the next physics step needs happens before the actuator
+        message; telemetry and bookkeeping follow it, while the simulator steps (two cores overlap)."""
+        sensor, self.pending_tick = self.pending_tick, None
+        t_us = sensor.time_usec
+        dt = (t_us - self.last_tick_us) * 1e-6 if self.last_tick_us is not None else HIL_PERIOD_US * 1e-6
+        self.time_us = t_us
+        t = self.t
+        self.estimate = self.estimator.update(t)
+        due = [(link, link.due(t_us)) for link in self.links]
+        client, link = self.lockstep, self._lockstep_link
+        if client is not None:
+            self._send_lockstep_sample(t_us, due)
+            self._wait_for_answers(t_us)
+            client, link = self.lockstep, self._lockstep_link
+            if client is not None:
+                for msg in client.due_batches(t_us):  # may unregister the client: keep our references
+                    self._handle(link, msg, client.address)
+        demand = self.commander.update(t, self.estimate, dt)
+        if self.commander.reset_controllers:
+            self.cascade.reset()
+            self.commander.reset_controllers = False
+        self.motor_percent = self._motors(demand, dt)
+        controls = [m / 100.0 for m in self.motor_percent] + [0.0] * 12
+        mode_flags = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if self.commander.armed else 0)
+        self._last_actuators = M.MAVLink_hil_actuator_controls_message(t_us, controls, mode_flags, 1)
+        self.hil.send(self._last_actuators)
+        # --- off the critical path ---
+        self.last_tick_us = t_us
+        self._last_tick_wall = time.perf_counter()
+        self._send_telemetry(due)
+        self.battery.update(self.motor_percent, dt)
+        if self._status_pub is not None and t_us >= self._next_status_us:
+            self._next_status_us = t_us + self._status_every_us
+            self._publish_status()
+
+    def _send_lockstep_sample(self, t_us: int, due) -> None:
+        """The client's sample goes out before the answer is awaited; the rest of the tick's telemetry
+        follows the actuator message.  Either way the order on the link is fixed, so the client's
+        view at each sample is the same on every run."""
+        for link, ids in due:
+            if link is self._lockstep_link and M.MAVLINK_MSG_ID_ODOMETRY in ids and self.estimate is not None:
+                ids.remove(M.MAVLINK_MSG_ID_ODOMETRY)
+                link.endpoint.send(self.telemetry.build(M.MAVLINK_MSG_ID_ODOMETRY))
+                self.lockstep.sample_sent(t_us)
+
+    def _motors(self, demand, dt: float) -> list[float]:
+        if demand.kind == "off":
+            self.cascade_target = None
+            return [0.0, 0.0, 0.0, 0.0]
+        if demand.kind == "idle":
+            self.cascade_target = None
+            self.cascade.reset()
+            return [self.params["QP_IDLE_THR"]] * 4
+        if demand.kind == "thrust-torque":
+            self.cascade_target = None
+            return self.allocator.percent(*demand.target)
+        self.cascade_target = demand.target
+        return self.cascade.update(self.estimate, demand.target, dt)
+
+    def _send_telemetry(self, due) -> None:
+        build = self.telemetry.build
+        for link, ids in due:
+            if ids:
+                link.endpoint.send_all([m for m in (build(i) for i in ids) if m is not None])
+
+    def _publish_status(self) -> None:
+        c = self.commander
+        status = {"t": self.t, "mode": c.mode.label, "armed": c.armed, "landed_state": c.landed_state.name,
+                  "failsafe": c.failsafe, "motor_percent": self.motor_percent,
+                  "target": self.cascade_target._asdict() if self.cascade_target else None,
+                  "lockstep": None if self.lockstep is None else
+                  {"answered": self.lockstep.answered, "misses": self.lockstep.misses},
+                  "rejected_setpoints": self._rejected_setpoints}
+        self._status_pub.put(json.dumps(status))
+
+    # --- the loop -------------------------------------------------------------------------------
+    def _heartbeat_to_sim(self) -> None:
+        self.hil.send(heartbeat(self.commander))
+
+    def run(self) -> None:
+        self._heartbeat_to_sim()
+        if self.ground_truth_hz >= 0:
+            interval = -1 if self.ground_truth_hz == 0 else 1e6 / self.ground_truth_hz
+            self.hil.send(M.MAVLink_command_long_message(1, 200, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                                         M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, interval,
+                                                         0, 0, 0, 0, 0))
+        socks = [self.hil.sock] + [link.endpoint.sock for link in self.links]
+        by_sock = {link.endpoint.sock: link for link in self.links}
+        while not self.stop:
+            timeout = 0.0 if self._ready_for_tick() else 0.1
+            readable = select.select(socks, [], [], timeout)[0]
+            for sock in readable:
+                if sock is self.hil.sock:
+                    for msg in self.hil.receive():
+                        self._on_hil(msg)
+                else:
+                    link = by_sock[sock]
+                    for msg, addr in link.endpoint.receive_with_sender():
+                        self._route(link, msg, addr)
+            if self._ready_for_tick():
+                self.tick()
+            self.mission_transfer.poll()
+            self._wall_heartbeat()
+
+    def _wall_heartbeat(self) -> None:
+        """While simulated time stands still, heartbeats keep the links alive on wall time."""
+        now = time.perf_counter()
+        if now - self._last_tick_wall < STALLED_HEARTBEAT_S or now - self._last_wall_heartbeat < 1.0:
+            return
+        self._last_wall_heartbeat = now
+        hb = heartbeat(self.commander)
+        for link in self.links:
+            link.endpoint.send(hb)
+        self.hil.send(hb)

@@ -1,0 +1,152 @@
+"""The mission: items as uploaded (MISSION_ITEM_INT), and flying them in AUTO.MISSION.
+
+Supported items: NAV_WAYPOINT, NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH, in frames GLOBAL_INT,
+GLOBAL_RELATIVE_ALT_INT (and their non-INT twins) and LOCAL_NED.  A waypoint is reached inside its
+acceptance radius (param2, else NAV_ACC_RAD), then held for param1 seconds.  The vehicle faces the
+next waypoint while it flies there, as PX4's default MIS_YAWMODE does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+from autopilot.cascade import CascadeTarget
+from wire.frames import flip
+from wire.geodesy import Home
+from wire.mavlink import mavlink
+
+M = mavlink
+NAV_COMMANDS = (M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
+RELATIVE_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+MISSION_FRAMES = GLOBAL_FRAMES + RELATIVE_FRAMES + (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_MISSION)
+FACE_DISTANCE = 1.0  # m: closer than this, keep the heading instead of turning toward the target
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One item as it travels (MISSION_ITEM_INT fields), kept so a download returns the upload."""
+
+    seq: int
+    frame: int
+    command: int
+    current: int
+    autocontinue: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: int
+    y: int
+    z: float
+    mission_type: int = 0
+
+    @classmethod
+    def from_message(cls, msg) -> "MissionItem":
+        x, y = msg.x, msg.y
+        if msg.get_type() == "MISSION_ITEM":  # float lat/lon (deprecated message): to degE7
+            x, y = (int(round(msg.x * 1e7)), int(round(msg.y * 1e7))) if msg.frame != M.MAV_FRAME_LOCAL_NED \
+                else (int(round(msg.x * 1e4)), int(round(msg.y * 1e4)))
+        return cls(msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1, msg.param2,
+                   msg.param3, msg.param4, int(x), int(y), float(msg.z), getattr(msg, "mission_type", 0))
+
+    def to_message(self, target_system: int, target_component: int):
+        return M.MAVLink_mission_item_int_message(target_system, target_component, self.seq, self.frame,
+                                                  self.command, self.current, self.autocontinue, self.param1,
+                                                  self.param2, self.param3, self.param4, self.x, self.y, self.z,
+                                                  self.mission_type)
+
+    def check(self) -> str | None:
+        """Why the autopilot cannot fly this item, or None."""
+        if self.command not in NAV_COMMANDS:
+            return f"item {self.seq}: command {self.command} unsupported"
+        if self.frame not in MISSION_FRAMES:
+            return f"item {self.seq}: frame {self.frame} unsupported"
+        if self.command != M.MAV_CMD_NAV_RETURN_TO_LAUNCH and self.frame != M.MAV_FRAME_MISSION:
+            if not all(math.isfinite(v) for v in (self.z,)):
+                return f"item {self.seq}: altitude not finite"
+        return None
+
+    def local_target(self, home: Home) -> tuple[float | None, float | None, float | None]:
+        """(x, y, z) in the paper's world frame; None where the item leaves a coordinate free."""
+        if self.frame == M.MAV_FRAME_LOCAL_NED:
+            x, y, z = flip(self.x * 1e-4, self.y * 1e-4, self.z)
+            return x, y, z
+        lat, lon = self.x * 1e-7, self.y * 1e-7
+        free_xy = self.x == 0 and self.y == 0
+        alt = self.z + (home.alt_m if self.frame in RELATIVE_FRAMES else 0.0)
+        n, e, d = home.to_local(lat, lon, alt)
+        x, y, z = flip(n, e, d)
+        return (None if free_xy else x), (None if free_xy else y), (z if math.isfinite(self.z) else None)
+
+
+class MissionRunner:
+    """Flies the stored items; ``update`` returns a cascade target or "land" / "rtl" / "done"."""
+
+    def __init__(self, params, home: Home, reached: Callable[[int], None]):
+        self.params = params
+        self.home = home
+        self.items: list[MissionItem] = []
+        self.current_seq = 0
+        self.reached = reached  # MISSION_ITEM_REACHED
+        self._target: list[float] = [0.0, 0.0, 0.0, 0.0]
+        self._hold_until: float | None = None
+
+    @property
+    def has_items(self) -> bool:
+        return bool(self.items)
+
+    def replace(self, items: list[MissionItem]) -> None:
+        self.items = list(items)
+        self.current_seq = 0
+
+    def start(self, t: float, s) -> None:
+        self.current_seq = min(self.current_seq, max(len(self.items) - 1, 0))
+        self._target = [s.x, s.y, s.z, s.psi]
+        self._hold_until = None
+        self._load(s)
+
+    def wants_climb(self, s) -> bool:
+        return self.has_items and self._target[2] > s.z + 0.05
+
+    def _load(self, s) -> None:
+        if self.current_seq >= len(self.items):
+            return
+        item = self.items[self.current_seq]
+        x, y, z = item.local_target(self.home)
+        tgt = self._target
+        if item.command == M.MAV_CMD_NAV_TAKEOFF:
+            x, y = s.x, s.y  # PX4 climbs where it stands
+        tgt[0] = tgt[0] if x is None else x
+        tgt[1] = tgt[1] if y is None else y
+        tgt[2] = tgt[2] if z is None else z
+        if math.isfinite(item.param4) and item.command == M.MAV_CMD_NAV_WAYPOINT:
+            tgt[3] = -math.radians(item.param4)
+        elif math.hypot(tgt[0] - s.x, tgt[1] - s.y) > FACE_DISTANCE:
+            tgt[3] = math.atan2(tgt[1] - s.y, tgt[0] - s.x)
+
+    def update(self, t: float, s, dt: float):
+        if self.current_seq >= len(self.items):
+            return "done"
+        item = self.items[self.current_seq]
+        if item.command == M.MAV_CMD_NAV_LAND:
+            return "land"
+        if item.command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return "rtl"
+        x, y, z, yaw = self._target
+        radius = item.param2 if (item.command == M.MAV_CMD_NAV_WAYPOINT and item.param2 > 0) else self.params["NAV_ACC_RAD"]
+        close = math.dist((s.x, s.y, s.z), (x, y, z)) < radius
+        if close and self._hold_until is None:
+            hold = item.param1 if item.command == M.MAV_CMD_NAV_WAYPOINT and item.param1 > 0 else 0.0
+            self._hold_until = t + hold
+        if self._hold_until is not None and t >= self._hold_until:
+            self.reached(self.current_seq)
+            self.current_seq += 1
+            self._hold_until = None
+            if self.current_seq >= len(self.items):
+                return "done"
+            self._load(s)
+            x, y, z, yaw = self._target
+        return CascadeTarget("position", x, y, z, yaw)

@@ -1,0 +1,195 @@
+"""The autopilot's parameters: one table of typed, bounded values, and the MAVLink parameter protocol.
+
+Controller gains come from a gains file (Table 3 by default) and become ``QP_*`` parameters; flight
+and failsafe settings use PX4's names where PX4 has one (MIS_TAKEOFF_ALT, COM_OF_LOSS_T, ...).
+Every read, list item and set is answered with PARAM_VALUE, a refused set too (compat facts §6).
+Values travel byte-wise (PX4's encoding): an INT32's bytes are copied into the float field.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+from wire.mavlink import mavlink
+
+log = logging.getLogger(__name__)
+
+GAINS_FILE = Path(__file__).with_name("gains.toml")
+
+REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
+INT32 = mavlink.MAV_PARAM_TYPE_INT32
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    default: float
+    kind: int = REAL32  # REAL32 or INT32
+    minimum: float = -math.inf
+    maximum: float = math.inf
+    doc: str = ""
+    read_only: bool = False
+
+
+# (section, key in the gains file) -> parameter name
+GAIN_PARAMS = {
+    ("velocity", "kp"): "QP_VEL_KP", ("velocity", "kd"): "QP_VEL_KD",
+    ("velocity", "tilt_limit_deg"): "QP_TILT_MAX",
+    ("position", "kp"): "QP_POS_KP",
+    ("roll", "kp"): "QP_ROLL_KP", ("roll", "ki"): "QP_ROLL_KI", ("roll", "kd"): "QP_ROLL_KD",
+    ("roll", "integrator_limit"): "QP_ROLL_IMAX",
+    ("pitch", "kp"): "QP_PITCH_KP", ("pitch", "ki"): "QP_PITCH_KI", ("pitch", "kd"): "QP_PITCH_KD",
+    ("pitch", "integrator_limit"): "QP_PITCH_IMAX",
+    ("yaw", "kp"): "QP_YAW_KP", ("yaw", "ki"): "QP_YAW_KI", ("yaw", "kd"): "QP_YAW_KD",
+    ("yaw", "integrator_limit"): "QP_YAW_IMAX",
+    ("altitude", "kp"): "QP_ALT_KP", ("altitude", "ki"): "QP_ALT_KI", ("altitude", "kd"): "QP_ALT_KD",
+    ("altitude", "integrator_limit"): "QP_ALT_IMAX",
+}
+
+
+def flight_params(hover_percent: float, system_id: int) -> list[ParamSpec]:
+    """Everything that is not a Table 3 gain."""
+    return [
+        ParamSpec("QP_HOVER_THR", hover_percent, minimum=0.0, maximum=100.0,
+                  doc="altitude feed-forward, % (Quad-Sim's GOffset; from the airframe)"),
+        ParamSpec("QP_IDLE_THR", 5.0, minimum=0.0, maximum=30.0, doc="motor command when armed on the ground, %"),
+        ParamSpec("MPC_XY_VEL_MAX", 5.0, minimum=0.1, maximum=20.0,
+                  doc="limit of the velocity a position error may demand, m/s"),
+        ParamSpec("MIS_TAKEOFF_ALT", 2.5, minimum=0.5, maximum=200.0, doc="take-off altitude above home, m"),
+        ParamSpec("MPC_TKO_SPEED", 1.0, minimum=0.1, maximum=5.0, doc="climb rate of the take-off ramp, m/s"),
+        ParamSpec("MPC_LAND_SPEED", 0.7, minimum=0.1, maximum=3.0, doc="descent rate when landing, m/s"),
+        ParamSpec("NAV_ACC_RAD", 0.5, minimum=0.05, maximum=50.0, doc="waypoint acceptance radius, m"),
+        ParamSpec("RTL_RETURN_ALT", 30.0, minimum=0.0, maximum=500.0, doc="return altitude above home, m"),
+        ParamSpec("COM_OF_LOSS_T", 1.0, minimum=0.1, maximum=60.0,
+                  doc="offboard setpoint loss timeout, simulated s"),
+        ParamSpec("QP_OFB_HOLD_T", 3.0, minimum=0.0, maximum=600.0,
+                  doc="after offboard loss: hold this long (simulated s), then land"),
+        ParamSpec("COM_DISARM_LAND", 2.0, minimum=-1.0, maximum=20.0,
+                  doc="disarm this long after landing, s (-1: never)"),
+        ParamSpec("COM_DISARM_PRFLT", 10.0, minimum=-1.0, maximum=60.0,
+                  doc="disarm if armed on the ground without taking off this long, s (-1: never)"),
+        ParamSpec("QP_LINK_LAT_MS", 0.0, minimum=0.0, maximum=1000.0,
+                  doc="lockstep link latency: a setpoint takes effect this many simulated ms after its sample"),
+        ParamSpec("MAV_SYS_ID", float(system_id), INT32, 1, 254, "MAVLink system id", read_only=True),
+        ParamSpec("MAV_COMP_ID", 1.0, INT32, 1, 1, "MAVLink component id", read_only=True),
+        ParamSpec("MAV_TYPE", float(mavlink.MAV_TYPE_QUADROTOR), INT32, 2, 2, "vehicle type (quadrotor)",
+                  read_only=True),
+    ]
+
+
+def load_gains(path: Path | str = GAINS_FILE) -> list[ParamSpec]:
+    with open(path, "rb") as fh:
+        data = tomllib.load(fh)
+    specs = []
+    for (section, key), name in GAIN_PARAMS.items():
+        try:
+            value = float(data[section][key])
+        except KeyError:
+            raise ValueError(f"{path}: missing [{section}] {key}") from None
+        specs.append(ParamSpec(name, value, minimum=0.0, maximum=1e4, doc=f"Table 3 [{section}] {key}"))
+    return specs
+
+
+class ParamStore:
+    """Typed values with bounds; listeners hear every accepted change at once (in flight too)."""
+
+    def __init__(self, specs: list[ParamSpec]):
+        self.specs = {s.name: s for s in specs}
+        self.order = [s.name for s in specs]
+        self.values = {s.name: s.default for s in specs}
+        self._listeners: list[Callable[[str, float], None]] = []
+
+    def __getitem__(self, name: str) -> float:
+        return self.values[name]
+
+    def on_change(self, listener: Callable[[str, float], None]) -> None:
+        self._listeners.append(listener)
+
+    def set(self, name: str, value: float) -> tuple[bool, str]:
+        spec = self.specs.get(name)
+        if spec is None:
+            return False, f"unknown parameter {name}"
+        if spec.read_only:
+            return False, f"{name} is read-only"
+        if not math.isfinite(value):
+            return False, f"{name}: not a finite number"
+        if spec.kind == INT32:
+            value = float(int(round(value)))
+        if not spec.minimum <= value <= spec.maximum:
+            return False, f"{name}: {value:g} outside [{spec.minimum:g}, {spec.maximum:g}]"
+        self.values[name] = value
+        for listener in self._listeners:
+            listener(name, value)
+        return True, ""
+
+
+# --- the MAVLink parameter protocol -------------------------------------------------------------
+def encode_value(spec: ParamSpec, value: float) -> float:
+    """Byte-wise encoding: an INT32 travels as the float with the same four bytes."""
+    if spec.kind == INT32:
+        return struct.unpack("<f", struct.pack("<i", int(value)))[0]
+    return float(value)
+
+
+def decode_value(kind: int, wire_value: float) -> float:
+    if kind in (INT32, mavlink.MAV_PARAM_TYPE_UINT32, mavlink.MAV_PARAM_TYPE_INT16,
+                mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT8):
+        return float(struct.unpack("<i", struct.pack("<f", wire_value))[0])
+    return float(wire_value)
+
+
+def param_id(raw) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return raw.split("\x00", 1)[0].strip()
+
+
+class ParamProtocol:
+    """Answers PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET for one parameter store."""
+
+    def __init__(self, store: ParamStore, system_id: int, component_id: int, notify: Callable[[str], None]):
+        self.store = store
+        self.system_id = system_id
+        self.component_id = component_id
+        self.notify = notify
+
+    def value_message(self, name: str):
+        spec = self.store.specs[name]
+        return mavlink.MAVLink_param_value_message(
+            name.encode(), encode_value(spec, self.store[name]), spec.kind, len(self.store.order),
+            self.store.order.index(name))
+
+    def handle(self, msg) -> list | None:
+        """The PARAM_VALUE replies for one message, or None if it is not for us / not a param message."""
+        kind = msg.get_type()
+        if kind not in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+            return None
+        if msg.target_system not in (0, self.system_id) or msg.target_component not in (0, self.component_id):
+            return None
+        if kind == "PARAM_REQUEST_LIST":
+            return [self.value_message(n) for n in self.store.order]
+        if kind == "PARAM_REQUEST_READ":
+            if msg.param_index >= 0:
+                if msg.param_index >= len(self.store.order):
+                    return []
+                return [self.value_message(self.store.order[msg.param_index])]
+            name = param_id(msg.param_id)
+            return [self.value_message(name)] if name in self.store.specs else []
+        name = param_id(msg.param_id)
+        if name not in self.store.specs:
+            self.notify(f"param set refused: unknown {name}")
+            return []
+        ok, reason = self.store.set(name, decode_value(msg.param_type, msg.param_value))
+        if not ok:
+            self.notify(f"param set refused: {reason}")
+        return [self.value_message(name)]  # the current value, changed or not

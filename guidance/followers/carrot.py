@@ -1,0 +1,25 @@
+"""3D Carrot-Chasing, Algorithm 4 of the survey (§4.5): the VTP (the carrot) is δ metres along the arc
+ahead of the closest point, wherever the vehicle is."""
+
+from __future__ import annotations
+
+from guidance.followers.geometric import GeometricFollower
+from paths import ClosestPoint
+
+
+class CarrotChasing(GeometricFollower):
+    name = "carrot"
+
+    def __init__(self, path, params):
+        super().__init__(path, params)
+        self.delta = float(params["carrot_arc_m"])  # δ
+        if not self.delta > 0.0:
+            raise ValueError("Carrot-Chasing needs a positive carrot distance δ")
+
+    def virtual_target(self, p, closest: ClosestPoint) -> float:
+        return self.path.gamma_after_arc(closest.gamma, self.delta)  # line 4: ∫‖p′_d‖dγ = δ
+
+    def forward_speed(self, d_vtp_xy: float, d_vtp: float) -> float:
+        if d_vtp <= 1e-9:
+            return 0.0
+        return self.v_path * d_vtp_xy / d_vtp  # line 8: u_ref = V_path d_VTP,xy / d_VTP

@@ -1,0 +1,236 @@
+"""The offboard link: the guidance's MAVLink connection to the autopilot's API port.
+
+Like MAVSDK's ``udpin://127.0.0.1:14540`` it binds the API remote port; it writes to the autopilot's
+API port (14580).  It keeps what the vehicle says about itself (``VehicleStatus``), hands out the
+ODOMETRY samples as ``VehicleState`` records, and answers each one with commands and a setpoint
+stamped with the sample's time (the lockstep contract, DESIGN §5).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import select
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+from wire.actuator_controls import to_controls
+from wire.frames import quaternion_to_euler
+from wire.mavlink import CMD_LOCKSTEP_CLIENT, COMP_ONBOARD, UdpEndpoint, mavlink
+from wire.px4 import FlightMode, decode_custom_mode
+from wire.records import PositionYaw, ThrustTorque, VehicleState, VelocityAltitudeYaw
+
+log = logging.getLogger(__name__)
+M = mavlink
+
+#: type masks (a set bit = ignore), compat facts §5
+MASK_VELOCITY_XY_ALTITUDE_YAW = 2531  # vx, vy, z, yaw
+MASK_POSITION_YAW = 2552  # x, y, z, yaw
+
+#: the autopilot's streams this client does not read: turned off to save both sides the work
+UNUSED_STREAMS = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+                  M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                  M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, M.MAVLINK_MSG_ID_ATTITUDE_TARGET,
+                  M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_BATTERY_STATUS, M.MAVLINK_MSG_ID_MISSION_CURRENT,
+                  M.MAVLINK_MSG_ID_SYS_STATUS)
+
+
+class LinkLost(RuntimeError):
+    """The autopilot stopped talking."""
+
+
+@dataclass
+class VehicleStatus:
+    """What the autopilot has told us, as of the last message read."""
+
+    connected: bool = False
+    armed: bool = False
+    mode: FlightMode | None = None
+    landed_state: int = 0
+    acks: dict = field(default_factory=dict)  # command id -> MAV_RESULT of the latest ACK
+    params: dict = field(default_factory=dict)  # name -> value of the latest PARAM_VALUE
+    home: tuple[float, float, float] | None = None  # lat, lon, alt
+    messages: list = field(default_factory=list)  # STATUSTEXT texts
+
+
+def state_from_odometry(msg) -> VehicleState:
+    """ODOMETRY (LOCAL_NED pose, BODY_FRD velocity) -> paper-frame state."""
+    euler = quaternion_to_euler(*msg.q)
+    return VehicleState.from_ned(msg.time_usec * 1e-6, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz),
+                                 (msg.rollspeed, msg.pitchspeed, msg.yawspeed), euler)
+
+
+class OffboardLink:
+    def __init__(self, bind_port: int, autopilot_port: int, target_system: int = 1, system_id: int = 1,
+                 airframe=None):
+        self.endpoint = UdpEndpoint(("127.0.0.1", bind_port), ("127.0.0.1", autopilot_port), system_id,
+                                    COMP_ONBOARD, latch=False, name="offboard")
+        self.target = (target_system, M.MAV_COMP_ID_AUTOPILOT1)
+        self.status = VehicleStatus()
+        self.airframe = airframe
+        self.lockstep = False
+        self._inbox: deque = deque()
+        self._last_heartbeat_t = -math.inf
+
+    # --- receiving ------------------------------------------------------------------------------
+    def _read(self) -> None:
+        """Queue what has arrived.  Messages are applied in arrival order, up to the next sample, so
+        a decision at a sample depends only on what the autopilot said before that sample."""
+        for msg in self.endpoint.receive():
+            if msg.get_srcSystem() == self.target[0]:
+                self._inbox.append(msg)
+
+    def _apply(self, msg) -> None:
+        st = self.status
+        kind = msg.get_type()
+        if kind == "HEARTBEAT" and msg.get_srcComponent() == self.target[1]:
+            st.connected = True
+            st.armed = bool(msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+            st.mode = decode_custom_mode(msg.custom_mode)
+        elif kind == "COMMAND_ACK":
+            st.acks[msg.command] = msg.result
+        elif kind == "EXTENDED_SYS_STATE":
+            st.landed_state = msg.landed_state
+        elif kind == "PARAM_VALUE":
+            st.params[_text(msg.param_id)] = msg.param_value
+        elif kind == "HOME_POSITION":
+            st.home = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+        elif kind == "STATUSTEXT":
+            st.messages.append(_text(msg.text))
+            log.info("vehicle: %s", _text(msg.text))
+
+    def _apply_until_sample(self):
+        """Apply queued messages in order; return the first ODOMETRY (or None)."""
+        inbox = self._inbox
+        while inbox:
+            msg = inbox.popleft()
+            if msg.get_type() == "ODOMETRY":
+                return msg
+            self._apply(msg)
+        return None
+
+    def poll(self, timeout_s: float, keep: tuple[str, ...] = ()) -> list:
+        """Set-up only: read for up to ``timeout_s``, apply what arrived and return the messages whose
+        type is in ``keep``.  Samples are dropped, except those after the lockstep registration's ACK:
+        from there on every sample must be answered, so they stay queued for ``next_sample``."""
+        kept = []
+        if select.select([self.endpoint.sock], [], [], max(timeout_s, 0.0))[0]:
+            self._read()
+        inbox = self._inbox
+        while inbox and not self.lockstep:
+            msg = inbox.popleft()
+            kind = msg.get_type()
+            if kind in keep:
+                kept.append(msg)
+            elif kind != "ODOMETRY":
+                self._apply(msg)
+                if kind == "COMMAND_ACK" and msg.command == CMD_LOCKSTEP_CLIENT \
+                        and msg.result == M.MAV_RESULT_ACCEPTED:
+                    self.lockstep = True
+        return kept
+
+    def connect(self, timeout_s: float = 30.0) -> None:
+        """Say hello until the autopilot's heartbeat arrives (wall time)."""
+        deadline = time.perf_counter() + timeout_s
+        while not self.status.connected:
+            if time.perf_counter() > deadline:
+                raise LinkLost(f"no autopilot heartbeat within {timeout_s} s")
+            self.endpoint.send(self._heartbeat())
+            self.poll(0.2)
+        log.info("autopilot connected")
+
+    def command_now(self, command: int, *params: float, timeout_s: float = 5.0) -> int:
+        """A command outside lockstep (set-up): send, resend, and wait for its ACK on wall time."""
+        p = list(params) + [0.0] * (7 - len(params))
+        self.status.acks.pop(command, None)
+        deadline = time.perf_counter() + timeout_s
+        while command not in self.status.acks:
+            if time.perf_counter() > deadline:
+                raise LinkLost(f"no ACK for command {command}")
+            self.endpoint.send(self.command_message(command, *p))
+            end = time.perf_counter() + 0.5
+            while command not in self.status.acks and time.perf_counter() < end:
+                self.poll(end - time.perf_counter())
+        return self.status.acks[command]
+
+    def configure_streams(self, sample_interval_us: int) -> None:
+        for msg_id in UNUSED_STREAMS:
+            self.command_now(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, -1)
+        self.command_now(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ODOMETRY, sample_interval_us)
+
+    def register_lockstep(self, sample_interval_us: int) -> None:
+        result = self.command_now(CMD_LOCKSTEP_CLIENT, 1, M.MAVLINK_MSG_ID_ODOMETRY, sample_interval_us)
+        if result != M.MAV_RESULT_ACCEPTED:
+            raise LinkLost(f"the autopilot refused the lockstep registration ({result})")
+        # ``poll`` switched to lockstep the moment it applied the ACK
+
+    def next_sample(self, timeout_s: float) -> VehicleState:
+        """The next ODOMETRY sample as a state (wall-time bound: the autopilot may be gone)."""
+        deadline = time.perf_counter() + timeout_s
+        while True:
+            sample = self._apply_until_sample()
+            if sample is not None:
+                if not self.lockstep:  # real time: skip to the newest sample
+                    self._read()
+                    while any(m.get_type() == "ODOMETRY" for m in self._inbox):
+                        sample = self._apply_until_sample()
+                return state_from_odometry(sample)
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0:
+                raise LinkLost(f"no telemetry for {timeout_s} s")
+            if select.select([self.endpoint.sock], [], [], remaining)[0]:
+                self._read()
+
+    # --- sending --------------------------------------------------------------------------------
+    def _heartbeat(self):
+        return M.MAVLink_heartbeat_message(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                           M.MAV_STATE_ACTIVE, 3)
+
+    def command_message(self, command: int, *params: float):
+        p = list(params) + [0.0] * (7 - len(params))
+        return M.MAVLink_command_long_message(*self.target, command, 0, *p[:7])
+
+    def param_set_message(self, name: str, value: float):
+        return M.MAVLink_param_set_message(*self.target, name.encode(), float(value), M.MAV_PARAM_TYPE_REAL32)
+
+    def setpoint_message(self, stamp_us: int, setpoint):
+        if isinstance(setpoint, ThrustTorque):
+            return M.MAVLink_set_actuator_control_target_message(stamp_us, 0, *self.target,
+                                                                 to_controls(setpoint, self.airframe))
+        if isinstance(setpoint, VelocityAltitudeYaw):
+            vx, vy, z, yaw = setpoint.to_ned()
+            return M.MAVLink_set_position_target_local_ned_message(
+                stamp_us // 1000, *self.target, M.MAV_FRAME_BODY_NED, MASK_VELOCITY_XY_ALTITUDE_YAW,
+                0.0, 0.0, z, vx, vy, 0.0, 0.0, 0.0, 0.0, yaw, 0.0)
+        if isinstance(setpoint, PositionYaw):
+            n, e, d, yaw = setpoint.to_ned()
+            return M.MAVLink_set_position_target_local_ned_message(
+                stamp_us // 1000, *self.target, M.MAV_FRAME_LOCAL_NED, MASK_POSITION_YAW,
+                n, e, d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, yaw, 0.0)
+        raise TypeError(f"not a setpoint: {setpoint!r}")
+
+    def answer(self, state: VehicleState, messages: list, setpoint) -> None:
+        """Everything for this sample in one datagram, the setpoint last (it closes the batch)."""
+        stamp_us = int(round(state.t * 1e6))
+        out = list(messages)
+        if state.t - self._last_heartbeat_t >= 1.0:  # 1 Hz on simulated time
+            out.insert(0, self._heartbeat())
+            self._last_heartbeat_t = state.t
+        out.append(self.setpoint_message(stamp_us, setpoint))
+        self.endpoint.send_all(out, max_datagram=65000)
+
+    def leave_lockstep(self, state: VehicleState, messages: list, setpoint) -> None:
+        """The last answer: in lockstep it carries the unregistration, applied at its due tick."""
+        extra = [self.command_message(CMD_LOCKSTEP_CLIENT, 0)] if self.lockstep else []
+        self.answer(state, list(messages) + extra, setpoint)
+        self.lockstep = False
+
+    def close(self) -> None:
+        self.endpoint.close()
+
+
+def _text(value) -> str:
+    if isinstance(value, bytes):
+        value = value.decode("ascii", errors="replace")
+    return str(value).split("\x00", 1)[0]

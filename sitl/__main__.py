@@ -1,0 +1,119 @@
+"""``python -m sitl``: the vehicle simulator, owner of simulated time."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import signal
+import sys
+from pathlib import Path
+
+from airframes import DEFAULT_AIRFRAME, load_airframe
+from sitl.hil_link import HilServer, RunLimits
+from sitl.sensors import SensorSuite
+from sitl.simulation import InitialState, Simulation
+from sitl.truth import TruthRecorder
+from sitl.wind import make_wind
+from wire.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE, open_session
+from wire.geodesy import Home
+from wire.mavlink import COMP_SIMULATOR, LOOPBACK, UdpEndpoint
+
+log = logging.getLogger("sitl")
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="python -m sitl", description=__doc__)
+    ap.add_argument("--port", type=int, default=4560, help="UDP port of the simulator protocol (default 4560)")
+    ap.add_argument("--airframe", default=DEFAULT_AIRFRAME, help="airframe name or .toml file")
+    ap.add_argument("--home", type=Home.parse, default=Home(), help="lat,lon,alt of the local origin")
+    ap.add_argument("--spawn", default="0,0,0", help="initial position north,east,down in m")
+    ap.add_argument("--spawn-yaw-deg", type=float, default=0.0, help="initial yaw (NED, deg)")
+    ap.add_argument("--airborne", action="store_true", help="start in hover instead of on the ground")
+    ap.add_argument("--wind", choices=("none", "paper"), default="none")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the wind's random generator")
+    mode = ap.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", dest="lockstep", action="store_true", default=True,
+                      help="step as fast as the autopilot answers (default)")
+    mode.add_argument("--realtime", dest="lockstep", action="store_false", help="pace steps to the wall clock")
+    ap.add_argument("--speed", type=float, default=1.0, help="real-time speed factor")
+    ap.add_argument("--truth-log", type=Path, help="write the ground-truth log of every HIL step here")
+    ap.add_argument("--summary", type=Path, help="write the run summary (times, real-time factor) here")
+    ap.add_argument("--end-after-disarm", type=float, help="end the run this many simulated s after disarm")
+    ap.add_argument("--max-sim-time", type=float, help="end the run at this simulated time (s)")
+    ap.add_argument("--vehicle", default=DEFAULT_VEHICLE, help="name in the zenoh keys")
+    ap.add_argument("--zenoh-listen", default=DEFAULT_ENDPOINT, help="zenoh endpoint to listen on")
+    ap.add_argument("--zenoh-connect", action="append", default=[], help="zenoh endpoints to connect to")
+    ap.add_argument("--no-zenoh", action="store_true", help="no truth stream or simulation control")
+    ap.add_argument("--truth-every", type=int, default=1, help="publish truth every N HIL steps")
+    ap.add_argument("--log-level", default="INFO")
+    args = ap.parse_args(argv)
+    try:
+        n, e, d = (float(v) for v in args.spawn.split(","))
+    except ValueError:
+        ap.error(f"--spawn must be north,east,down, not {args.spawn!r}")
+    args.initial = InitialState(n, e, d, math.radians(args.spawn_yaw_deg), args.airborne)
+    if args.speed <= 0:
+        ap.error("--speed must be positive")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s sitl %(levelname)s %(message)s")
+    try:
+        airframe = load_airframe(args.airframe)
+    except (ValueError, OSError) as exc:
+        log.error("%s", exc)
+        return 2
+    wind = make_wind(args.wind, args.seed)
+    sim = Simulation(airframe, wind)
+    try:
+        sim.place(args.initial)
+    except ValueError as exc:
+        log.error("%s", exc)
+        return 2
+    session = None
+    control = None
+    if not args.no_zenoh:
+        from sitl.control_plane import ControlPlane
+
+        session = open_session(listen=[args.zenoh_listen], connect=args.zenoh_connect)
+        control = ControlPlane(session, args.vehicle)
+    header = {
+        "airframe": airframe.name,
+        "home": list(args.home),
+        "initial_state": {"position_ned": [args.initial.north, args.initial.east, args.initial.down],
+                          "yaw_deg": args.spawn_yaw_deg, "airborne": args.airborne},
+        "wind": wind.describe(),
+        "physics_dt_s": sim.dt,
+        "hil_period_us": sim.hil_period_us,
+        "start_time_s": 0.0,
+    }
+    recorder = TruthRecorder(args.truth_log, header, session, args.vehicle, args.truth_every)
+    try:
+        endpoint = UdpEndpoint((LOOPBACK, args.port), None, system_id=1, component_id=COMP_SIMULATOR, name="hil")
+    except OSError as exc:
+        log.error("cannot bind udp %s:%d: %s", LOOPBACK, args.port, exc)
+        return 2
+    server = HilServer(sim, endpoint, SensorSuite(args.home), recorder, control, lockstep=args.lockstep,
+                       speed=args.speed, limits=RunLimits(args.end_after_disarm, args.max_sim_time),
+                       summary_path=args.summary)
+
+    def stop(signum, _frame):
+        log.info("signal %d: stopping", signum)
+        server.finished = True
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    try:
+        server.run()
+    finally:
+        endpoint.close()
+        if session is not None:
+            session.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

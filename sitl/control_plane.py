@@ -1,0 +1,78 @@
+"""Simulation control over zenoh: queryables ``quadpath/<vehicle>/sim/<op>`` (DESIGN §7).
+
+Ops (JSON payloads, JSON answers):
+  status                          -> time, paused, armed, position, on_ground, wind, log rows
+  pause / resume                  -> hold or release simulated time
+  reset   {position_ned, yaw_deg, airborne, rpm, log}
+                                  -> move the vehicle (time keeps running); ``log`` starts a new truth log
+  wind    {model: none|paper, seed}
+Queries are answered from the simulator's own loop, between HIL steps, so a reset never lands in the
+middle of a step.  Bad requests get {"ok": false, "error": ...}; nothing here can stop the loop.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+from sitl.simulation import InitialState
+from sitl.wind import make_wind
+from wire.bus import reply_json, sim_key
+
+log = logging.getLogger(__name__)
+
+
+class ControlPlane:
+    def __init__(self, session, vehicle: str):
+        self.queryable = session.declare_queryable(sim_key(vehicle, "**"))
+
+    def poll(self, server) -> None:
+        while (query := self.queryable.try_recv()) is not None:
+            op = str(query.key_expr).rsplit("/", 1)[-1]
+            try:
+                payload = json.loads(query.payload.to_bytes()) if query.payload is not None else {}
+                if not isinstance(payload, dict):
+                    raise ValueError("payload must be a JSON object")
+                answer = {"ok": True, **self.handle(server, op, payload)}
+            except Exception as exc:  # a bad request is answered, never fatal
+                answer = {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
+            reply_json(query, answer)
+
+    def handle(self, server, op: str, payload: dict) -> dict:
+        sim = server.sim
+        if op == "status":
+            return status(server)
+        if op == "pause":
+            server.paused = True
+            return status(server)
+        if op == "resume":
+            server.paused = False
+            return status(server)
+        if op == "reset":
+            initial = InitialState.from_dict(payload)
+            sim.place(initial)
+            if "log" in payload:
+                path = Path(payload["log"]) if payload["log"] else None
+                server.recorder.rotate(path, {"initial_state": payload, "start_time_s": sim.t})
+            log.info("vehicle reset to %s at t = %.3f s", initial, sim.t)
+            return status(server)
+        if op == "wind":
+            sim.set_wind(make_wind(str(payload.get("model", "none")), int(payload.get("seed", 0))))
+            return status(server)
+        raise ValueError(f"unknown op {op!r} (status, pause, resume, reset, wind)")
+
+
+def status(server) -> dict:
+    sim = server.sim
+    b = sim.quad.body
+    return {
+        "t": sim.t,
+        "paused": server.paused,
+        "armed": sim.armed,
+        "on_ground": sim.quad.on_ground,
+        "position_ned": [b.x, -b.y, -b.z],
+        "wind": sim.wind.describe(),
+        "truth_rows": server.recorder.rows,
+        "finished": server.finished,
+    }

@@ -1,0 +1,210 @@
+"""The simulator's side of PX4's simulator protocol, over UDP 127.0.0.1:4560 (compat facts §1).
+
+The autopilot connects by sending a HEARTBEAT.  Each HIL step the simulator sends its sensor
+messages (HIL_SENSOR last), waits for HIL_ACTUATOR_CONTROLS with the same time_usec, records the
+truth, and steps the physics — the PX4 lockstep contract (DESIGN §5).  In real-time mode it also
+paces the steps to the wall clock (× a speed factor).  Nothing else advances simulated time.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import select
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sitl.sensors import SensorSuite
+from sitl.simulation import Simulation
+from wire.mavlink import UdpEndpoint, mavlink
+
+log = logging.getLogger(__name__)
+
+ARMED_FLAG = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+
+
+@dataclass
+class RunLimits:
+    """When the simulator ends a run by itself (both in simulated seconds; None = never)."""
+
+    end_after_disarm_s: float | None = None  # after the vehicle, having been armed, disarms
+    max_sim_time_s: float | None = None
+
+
+@dataclass
+class PacingStats:
+    started_wall: float | None = None
+    steps: int = 0
+    resends: int = 0
+    physics_wall_s: float = 0.0
+    waits: list = field(default_factory=list)
+
+    def summary(self, sim: Simulation) -> dict:
+        wall = (time.perf_counter() - self.started_wall) if self.started_wall else 0.0
+        return {
+            "sim_time_s": sim.t,
+            "wall_time_s": wall,
+            "realtime_factor": sim.t / wall if wall > 0 else None,
+            "hil_steps": self.steps,
+            "sensor_resends": self.resends,
+            "physics_us_per_step": (self.physics_wall_s / (self.steps * sim.physics_per_hil) * 1e6
+                                    if self.steps else None),
+        }
+
+
+class HilServer:
+    def __init__(self, sim: Simulation, endpoint: UdpEndpoint, sensors: SensorSuite, recorder,
+                 control_plane=None, lockstep: bool = True, speed: float = 1.0,
+                 limits: RunLimits | None = None, summary_path: Path | None = None,
+                 reply_timeout_s: float = 1.0):
+        self.sim = sim
+        self.link = endpoint
+        self.sensors = sensors
+        self.recorder = recorder
+        self.control = control_plane
+        self.lockstep = lockstep
+        self.speed = speed
+        self.limits = limits or RunLimits()
+        self.summary_path = summary_path
+        self.reply_timeout = reply_timeout_s
+        self.paused = False
+        self.ground_truth_every = 1  # HIL_STATE_QUATERNION every step unless the autopilot asks otherwise
+        self.stats = PacingStats()
+        self._was_armed = False
+        self._disarmed_at: float | None = None
+        self._autopilot_seen = False
+        self.finished = False
+
+    # --- the loop -------------------------------------------------------------------------------
+    def run(self) -> None:
+        log.info("simulator waiting for an autopilot on udp %s:%d", *self.link.sock.getsockname())
+        while not self._autopilot_seen and not self.finished:
+            self._service(timeout=0.05)
+        pace_origin_wall = time.perf_counter()
+        pace_origin_sim = self.sim.t
+        while not self.finished:
+            if self.paused:
+                self._service(timeout=0.05)
+                pace_origin_wall, pace_origin_sim = time.perf_counter(), self.sim.t
+                continue
+            if not self.lockstep:  # real time: wait for this step's moment on the wall clock
+                due = pace_origin_wall + (self.sim.t - pace_origin_sim) / self.speed
+                while (delay := due - time.perf_counter()) > 0 and not self.paused:
+                    self._service(timeout=delay)
+            if self.paused:
+                continue
+            self._exchange()
+            if self.finished:
+                break
+            self.recorder.record(self.sim.truth_row())
+            t0 = time.perf_counter()
+            self.sim.advance()
+            self.stats.physics_wall_s += time.perf_counter() - t0
+            self.stats.steps += 1
+            self._check_limits()
+        self.finish()
+
+    def _exchange(self) -> None:
+        """Send this step's sensors and wait for the matching actuator message."""
+        sim = self.sim
+        msgs = self.sensors.messages(sim.hil_step, sim.t_us, sim.quad, self.ground_truth_every)
+        self.link.send_all(msgs)
+        sent = time.perf_counter()
+        self.recorder.publish_pending()  # while the autopilot computes
+        warned = False
+        while not self.finished:
+            reply = self._service(timeout=self.reply_timeout, want_actuators_for=sim.t_us)
+            if reply is not None:
+                if self.stats.started_wall is None:
+                    self.stats.started_wall = time.perf_counter()
+                armed = bool(reply.mode & ARMED_FLAG)
+                sim.apply_actuators(reply.controls, armed)
+                self._track_arming(armed)
+                return
+            if self.paused:
+                return
+            if time.perf_counter() - sent >= self.reply_timeout:
+                if not warned:
+                    log.warning("no HIL_ACTUATOR_CONTROLS for t=%.3f s: autopilot not answering", sim.t)
+                    warned = True
+                self.stats.resends += 1
+                self.link.send_all(msgs)  # the autopilot may have restarted or dropped a datagram
+                sent = time.perf_counter()
+
+    def _service(self, timeout: float, want_actuators_for: int | None = None):
+        """Read the link and the control plane for at most ``timeout`` s; return a matching reply."""
+        deadline = time.perf_counter() + timeout
+        while True:
+            if self.control is not None:
+                self.control.poll(self)
+            readable, _, _ = select.select([self.link.sock], [], [], max(0.0, min(deadline - time.perf_counter(), 0.05)))
+            if readable:
+                for msg in self.link.receive():
+                    got = self._handle(msg, want_actuators_for)
+                    if got is not None:
+                        return got
+            if self.paused and want_actuators_for is not None:
+                return None
+            if time.perf_counter() >= deadline or self.finished:
+                return None
+
+    def _handle(self, msg, want_actuators_for):
+        kind = msg.get_type()
+        if kind == "HIL_ACTUATOR_CONTROLS":
+            self._autopilot_seen = True
+            if want_actuators_for is not None and msg.time_usec == want_actuators_for:
+                return msg
+        elif kind == "HEARTBEAT":
+            if not self._autopilot_seen:
+                log.info("autopilot connected (sys %d)", msg.get_srcSystem())
+            self._autopilot_seen = True
+        elif kind == "COMMAND_LONG" and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            self._set_interval(msg)
+        return None
+
+    def _set_interval(self, msg) -> None:
+        result = mavlink.MAV_RESULT_ACCEPTED
+        if int(msg.param1) == mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
+            interval_us = msg.param2
+            if interval_us < 0:
+                self.ground_truth_every = 0
+            elif interval_us == 0:
+                self.ground_truth_every = 1
+            else:
+                self.ground_truth_every = max(int(round(interval_us / self.sim.hil_period_us)), 1)
+        else:
+            result = mavlink.MAV_RESULT_UNSUPPORTED
+        self.link.send(mavlink.MAVLink_command_ack_message(msg.command, result, 255, 0,
+                                                           msg.get_srcSystem(), msg.get_srcComponent()))
+
+    # --- ending ---------------------------------------------------------------------------------
+    def _track_arming(self, armed: bool) -> None:
+        if armed:
+            self._was_armed, self._disarmed_at = True, None
+        elif self._was_armed and self._disarmed_at is None:
+            self._disarmed_at = self.sim.t
+
+    def _check_limits(self) -> None:
+        lim, t = self.limits, self.sim.t
+        if lim.max_sim_time_s is not None and t >= lim.max_sim_time_s - 1e-9:
+            log.info("simulated time limit %.1f s reached", lim.max_sim_time_s)
+            self.finished = True
+        if (lim.end_after_disarm_s is not None and self._disarmed_at is not None
+                and t >= self._disarmed_at + lim.end_after_disarm_s - 1e-9):
+            log.info("run ends %.1f s after disarm (t = %.3f s)", lim.end_after_disarm_s, t)
+            self.finished = True
+
+    def summary(self) -> dict:
+        out = self.stats.summary(self.sim)
+        out["truth_rows"] = self.recorder.rows
+        return out
+
+    def finish(self) -> None:
+        self.recorder.close()
+        summary = self.summary()
+        if self.summary_path is not None:
+            self.summary_path.parent.mkdir(parents=True, exist_ok=True)
+            self.summary_path.write_text(json.dumps(summary, indent=2))
+        log.info("simulation ended at t = %.3f s (%s× real time)", self.sim.t,
+                 f"{summary['realtime_factor']:.1f}" if summary["realtime_factor"] else "-")

@@ -1,0 +1,106 @@
+"""The simulated world: one vehicle, its wind, simulated time and the ground-truth record.
+
+Time advances only here, in HIL steps of ``hil_period_us`` (4 ms, PX4 SITL's 250 Hz), each made of
+fixed physics steps of ``dt`` (1 ms, the paper's step).  Motor commands are held over a HIL step, as
+a real ESC holds its last command.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from airframes import Airframe
+from sitl.dynamics import Quadrotor
+from wire.frames import flip, flip_euler
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Where a run starts, MAVLink frames: NED position (m), yaw (rad, NED), on the ground or airborne."""
+
+    north: float = 0.0
+    east: float = 0.0
+    down: float = 0.0
+    yaw: float = 0.0
+    airborne: bool = False
+    rpm: float | None = None  # all four motors; default: hover airborne, stopped on the ground
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "InitialState":
+        pos = d.get("position_ned", (0.0, 0.0, 0.0))
+        if len(pos) != 3 or not all(math.isfinite(float(v)) for v in pos):
+            raise ValueError("position_ned must be three finite numbers")
+        yaw = math.radians(float(d.get("yaw_deg", 0.0)))
+        rpm = d.get("rpm")
+        if rpm is not None and not (math.isfinite(float(rpm)) and 0.0 <= float(rpm) <= 20000.0):
+            raise ValueError("rpm must be within 0..20000")
+        return cls(float(pos[0]), float(pos[1]), float(pos[2]), yaw, bool(d.get("airborne", False)),
+                   None if rpm is None else float(rpm))
+
+
+class Simulation:
+    def __init__(self, airframe: Airframe, wind, dt: float = 0.001, hil_period_us: int = 4000):
+        self.airframe = airframe
+        self.wind = wind
+        self.quad = Quadrotor(airframe, dt)
+        self.dt = dt
+        self.hil_period_us = hil_period_us
+        self.physics_per_hil = int(round(hil_period_us * 1e-6 / dt))
+        if abs(self.physics_per_hil * dt - hil_period_us * 1e-6) > 1e-12:
+            raise ValueError("the HIL period must be a whole number of physics steps")
+        self.hil_step = 0
+        self.armed = False
+        self._wind_t0 = 0.0  # wind time is measured from the last reset
+
+    @property
+    def t_us(self) -> int:
+        return self.hil_step * self.hil_period_us
+
+    @property
+    def t(self) -> float:
+        return self.t_us * 1e-6
+
+    def place(self, initial: InitialState) -> None:
+        """Move the vehicle (time keeps running: the autopilot's clock must never go back)."""
+        x, y, z = flip(initial.north, initial.east, initial.down)
+        _, _, psi = flip_euler(0.0, 0.0, initial.yaw)
+        if initial.airborne and z <= 0.0:
+            raise ValueError("an airborne start needs an altitude above the ground (down < 0)")
+        rpm = None if initial.rpm is None else [initial.rpm] * 4
+        self.quad.place(x=x, y=y, z=z if initial.airborne else 0.0, psi=psi, rpm=rpm)
+        if initial.airborne:
+            self.quad.on_ground = False
+
+    def set_wind(self, wind) -> None:
+        self.wind = wind
+        self._wind_t0 = self.t
+
+    def apply_actuators(self, controls, armed: bool) -> None:
+        """HIL_ACTUATOR_CONTROLS: controls[0..3] are motors 1..4 in 0..1 (i.e. 0..100 %)."""
+        self.armed = armed
+        if not armed:
+            self.quad.motors.command((0.0, 0.0, 0.0, 0.0))
+        else:
+            self.quad.motors.command([100.0 * c for c in controls[:4]])
+
+    def advance(self) -> None:
+        """One HIL step: the wind's force (world NED -> paper world) and the physics steps."""
+        self.quad.wind_force = flip(*self.wind.force(self.t - self._wind_t0))
+        step = self.quad.step
+        for _ in range(self.physics_per_hil):
+            step()
+        self.hil_step += 1
+
+    def truth_row(self) -> tuple[float, ...]:
+        """One row of wire.truth.COLUMNS for the current state and the commands now held."""
+        q = self.quad
+        b = q.body
+        n, e, d = flip(b.x, b.y, b.z)
+        vn, ve, vd = flip(*q.world_velocity())
+        roll, pitch, yaw = flip_euler(b.phi, b.theta, b.psi)
+        wn, we, wd = self.wind.force(self.t - self._wind_t0)
+        return (self.t, n, e, d, vn, ve, vd, roll, pitch, yaw,
+                b.p, -b.q, -b.r, b.u, -b.v, -b.w,
+                *q.motors.rpm, *q.motors.command_percent, wn, we, wd,
+                1.0 if self.armed else 0.0, 1.0 if q.on_ground else 0.0)

@@ -1,0 +1,85 @@
+"""Integration: the three programs over real UDP, in lockstep, flying the paper's helix with the two
+geometric followers (issue 2's acceptance figures), determinism, and the offboard-loss failsafe."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+
+import pytest
+
+from tools.flight import FlightConfig, fly
+from tools.launch import Stack
+from wire.bus import guidance_status_key, open_session
+from wire.truth import TruthLog
+
+pytestmark = pytest.mark.integration
+
+PAPER_LAP_S = 40.38
+PAPER_SPEED = 0.4897
+
+
+@pytest.mark.parametrize("follower", ["nlgl", "carrot"])
+def test_two_helix_laps_match_the_paper(follower, run_dir):
+    m = fly(FlightConfig(follower=follower, laps=2), run_dir)
+    assert m["completed"], m.get("failure")
+    assert len(m["laps"]) == 2
+    assert m["mean_distance_m"] < 0.03  # paper: ~0.02 m
+    assert m["mean_abs_yaw_error_deg"] < 4.0  # paper: 2.7°
+    assert m["lap_time_s"] == pytest.approx(PAPER_LAP_S, rel=0.05)
+    assert m["mean_speed_mps"] == pytest.approx(PAPER_SPEED, rel=0.05)
+    assert m["gamma_travelled"] == pytest.approx(6.2832, abs=0.01)
+    assert m["lockstep"] is True and m["realtime_factor"] > 1.0
+    for key in ("follower", "path", "completed", "lap_time_s", "mean_distance_m", "max_distance_m",
+                "mean_abs_yaw_error_deg", "mean_speed_mps", "gamma_travelled", "control_effort",
+                "compute_us_mean", "sim_time_s", "wall_time_s", "realtime_factor", "lockstep", "seed"):
+        assert key in m
+    truth = TruthLog.read(run_dir / "truth.bin")
+    assert truth["armed"][-1] == 0.0 and truth["on_ground"][-1] == 1.0  # landed and disarmed
+
+
+def test_same_seed_gives_bit_identical_truth_logs(tmp_path):
+    """Lockstep determinism: equal configuration and seed, equal bytes, whatever the machine does."""
+    cfg = FlightConfig(follower="carrot", laps=0.5, wind="paper", seed=11)
+    digests = []
+    for i in range(2):
+        m = fly(cfg, tmp_path / f"run{i}")
+        assert m["completed"], m.get("failure")
+        digests.append(hashlib.sha256((tmp_path / f"run{i}" / "truth.bin").read_bytes()).hexdigest())
+    assert digests[0] == digests[1]
+    other = fly(FlightConfig(follower="carrot", laps=0.5, wind="paper", seed=12), tmp_path / "other")
+    assert hashlib.sha256((tmp_path / "other" / "truth.bin").read_bytes()).hexdigest() != digests[0]
+    assert other["completed"]
+
+
+def test_killing_the_guidance_leaves_the_vehicle_landed_and_disarmed(run_dir, ground_station_factory):
+    with Stack(run_dir) as stack:
+        p = stack.ports
+        stack.start_sitl("--spawn", "3,0,0", "--spawn-yaw-deg", "-90", "--truth-log", str(run_dir / "truth.bin"),
+                         "--end-after-disarm", "1", "--max-sim-time", "400")
+        stack.start_autopilot("--lockstep-wait-client", "60")
+        gs = ground_station_factory(p.gcs_remote)
+        stack.start_guidance("--follower", "nlgl", "--laps", "2")
+        session = open_session(connect=[p.zenoh_endpoint])
+        status = {}
+        sub = session.declare_subscriber(guidance_status_key(stack.vehicle),
+                                         lambda s: status.update(json.loads(s.payload.to_bytes())))
+        deadline = time.monotonic() + 120
+        while not (status.get("phase") == "follow" and status.get("gamma", 0) > 1.0):
+            assert time.monotonic() < deadline, f"never reached the path: {status}"
+            assert stack.processes["guidance"].running(), stack.processes["guidance"].tail()
+            gs.pump(0.1)
+        sub.undeclare()
+        session.close()
+        stack.processes["guidance"].popen.kill()  # no goodbye: the offboard client just dies
+        stack.processes["guidance"].wait(5)
+        landed = gs.wait_until(lambda g: g.armed is False and g.landed_state == 1, sim_timeout_s=60.0)
+        assert landed, f"armed={gs.armed} landed_state={gs.landed_state} texts={gs.texts}"
+        assert any("offboard lost" in t for t in gs.texts)
+        assert any("landing" in t.lower() for t in gs.texts)
+        assert stack.processes["sitl"].wait(30) == 0  # it ends 1 s (simulated) after the disarm
+        assert stack.processes["autopilot"].running()
+    truth = TruthLog.read(run_dir / "truth.bin")
+    assert truth["armed"][-1] == 0.0 and truth["on_ground"][-1] == 1.0
+    assert -truth["down"].min() > 3.0  # it really was flying the helix when the client died

@@ -1,0 +1,184 @@
+"""``quadpath``: fly, bring a stack up for other tools, reproduce the paper's experiments, benchmark."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import time
+from pathlib import Path
+
+from guidance.followers import FOLLOWERS
+from tools.flight import FlightConfig, fly, print_progress
+from tools.launch import Stack, StackPorts
+
+log = logging.getLogger("quadpath")
+
+
+class Parser(argparse.ArgumentParser):
+    """CLI misuse gets one clear line and exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def key_value(text: str) -> tuple[str, str]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, not {text!r}")
+    return key.strip(), value.strip()
+
+
+def build_parser() -> Parser:
+    ap = Parser(prog="quadpath", description=__doc__)
+    ap.add_argument("--log-level", default="WARNING", help="for the launcher and the programs' logs")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=Parser)
+
+    f = sub.add_parser("fly", help="start sitl + autopilot + guidance, fly a path, print the metrics")
+    f.add_argument("--follower", choices=list(FOLLOWERS), default="nlgl")
+    f.add_argument("--path", choices=("helix", "mission"), default="helix")
+    f.add_argument("--laps", type=float, default=2.0, help="laps to fly (default 2; metrics of the last)")
+    f.add_argument("--wind", choices=("none", "paper"), default="none")
+    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--realtime", action="store_true", help="pace to the wall clock instead of lockstep")
+    f.add_argument("--speed", type=float, default=1.0, help="real-time speed factor (with --realtime)")
+    f.add_argument("--latency-ms", type=float, default=0.0, help="lockstep link latency, simulated ms")
+    f.add_argument("--rate-hz", type=float, help="follower rate (default 50 Hz geometric, 250 Hz BS/FL)")
+    f.add_argument("--airframe", default="table5")
+    f.add_argument("--set", type=key_value, action="append", default=[], metavar="KEY=VALUE",
+                   help="follower parameter or variant, e.g. lookahead_m=0.7 (repeatable)")
+    f.add_argument("--quiet-gcs", action="store_true", help="GCS link sends HEARTBEAT only")
+    f.add_argument("--json", type=Path, help="write the metrics JSON here")
+    f.add_argument("--out", type=Path, help="run folder (logs, truth log); default runs/fly-<follower>")
+
+    u = sub.add_parser("up", help="start sitl + autopilot (real time) for QGroundControl, MAVProxy, MAVSDK")
+    u.add_argument("--lockstep", action="store_true", help="lockstep instead of real time")
+    u.add_argument("--speed", type=float, default=1.0)
+    u.add_argument("--wind", choices=("none", "paper"), default="none")
+    u.add_argument("--seed", type=int, default=0)
+    u.add_argument("--airframe", default="table5")
+    u.add_argument("--spawn", default="0,0,0", help="north,east,down of the vehicle at start")
+    u.add_argument("--sim-port", type=int, default=4560)
+    u.add_argument("--gcs", default="18570:14550", help="GCS link BIND:REMOTE")
+    u.add_argument("--api", default="14580:14540", help="API link BIND:REMOTE")
+    u.add_argument("--endpoint", action="append", default=[], help="extra link BIND:REMOTE (repeatable)")
+    u.add_argument("--zenoh-port", type=int, default=7447)
+    u.add_argument("--out", type=Path, default=Path("runs/up"), help="log folder")
+
+    b = sub.add_parser("bench", help="performance figures")
+    b.add_argument("--json", type=Path, help="write the figures here")
+    b.add_argument("--followers", nargs="*", default=list(FOLLOWERS))
+    b.add_argument("--out", type=Path, default=Path("runs/bench"))
+
+    e = sub.add_parser("experiment", help="the paper's campaigns (Tables 6-7, Figs 7-14)")
+    e.add_argument("campaign", choices=("steady", "transient-x", "transient-yaw", "wind", "all"))
+    e.add_argument("--out", type=Path, required=True)
+    e.add_argument("--followers", nargs="*", default=list(FOLLOWERS))
+    e.add_argument("--jobs", type=int, default=2, help="stacks run side by side")
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
+    try:
+        if args.command == "fly":
+            return cmd_fly(args)
+        if args.command == "up":
+            return cmd_up(args)
+        if args.command == "bench":
+            from tools.bench import run_bench
+
+            return run_bench(args)
+        if args.command == "experiment":
+            from tools.experiments import run_campaign
+
+            return run_campaign(args)
+    except KeyboardInterrupt:
+        print("quadpath: interrupted", file=sys.stderr)
+        return 130
+    return 2
+
+
+def cmd_fly(args) -> int:
+    if args.laps <= 0 or args.speed <= 0:
+        print("quadpath fly: error: --laps and --speed must be positive", file=sys.stderr)
+        return 2
+    cfg = FlightConfig(follower=args.follower, path=args.path, laps=args.laps, wind=args.wind, seed=args.seed,
+                       lockstep=not args.realtime, speed=args.speed, latency_ms=args.latency_ms,
+                       airframe=args.airframe, rate_hz=args.rate_hz, follower_set=dict(args.set),
+                       gcs_streams=not args.quiet_gcs)
+    run_dir = args.out or Path("runs") / f"fly-{args.follower}"
+    print(f"quadpath fly: {cfg.follower} on the {cfg.path}, {cfg.laps:g} laps, "
+          f"{'lockstep' if cfg.lockstep else 'real time'}, wind {cfg.wind}, seed {cfg.seed} -> {run_dir}",
+          file=sys.stderr, flush=True)
+    metrics = fly(cfg, run_dir, progress=print_progress)
+    print(format_metrics(metrics))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(metrics, indent=2))
+    return 0 if metrics.get("completed") else 1
+
+
+def _fmt(v, spec: str) -> str:
+    return format(v, spec) if isinstance(v, (int, float)) else "-"
+
+
+def format_metrics(m: dict) -> str:
+    lines = [f"{m.get('follower')} on the {m.get('path')}: {'completed' if m.get('completed') else 'NOT completed'}"
+             + (f" ({m['failure']})" if m.get("failure") else "")]
+    head = f"{'lap':>5} {'time s':>8} {'mean d m':>9} {'max d m':>8} {'|yaw| °':>8} {'speed m/s':>9} {'effort %/s':>10}"
+    lines.append(head)
+    for lap in m.get("laps", []):
+        lines.append(f"{lap['lap']:>5} {_fmt(lap['lap_time_s'], '8.2f')} {_fmt(lap['mean_distance_m'], '9.4f')} "
+                     f"{_fmt(lap['max_distance_m'], '8.4f')} {_fmt(lap['mean_abs_yaw_error_deg'], '8.2f')} "
+                     f"{_fmt(lap['mean_speed_mps'], '9.3f')} {_fmt(lap['control_effort'], '10.2f')}")
+    paper = m.get("paper_table6")
+    if paper:
+        lines.append(f"{'paper':>5} {_fmt(paper['lap_time_s'], '8.2f')} {_fmt(paper['mean_distance_m'], '9.4f')} "
+                     f"{'-':>8} {_fmt(paper['mean_abs_yaw_error_deg'], '8.2f')} {_fmt(paper['mean_speed_mps'], '9.3f')}")
+    lines.append(f"compute {_fmt(m.get('compute_us_mean'), '.1f')} µs/call · sim {_fmt(m.get('sim_time_s'), '.1f')} s"
+                 f" · wall {_fmt(m.get('wall_time_s'), '.1f')} s · {_fmt(m.get('realtime_factor'), '.1f')}× real time")
+    return "\n".join(lines)
+
+
+def cmd_up(args) -> int:
+    try:
+        gcs_bind, gcs_remote = (int(v) for v in args.gcs.split(":"))
+        api_bind, api_remote = (int(v) for v in args.api.split(":"))
+    except ValueError:
+        print("quadpath up: error: --gcs/--api must be BIND:REMOTE ports", file=sys.stderr)
+        return 2
+    ports = StackPorts(args.sim_port, gcs_bind, gcs_remote, api_bind, api_remote, args.zenoh_port)
+    mode = [] if args.lockstep else ["--realtime", "--speed", str(args.speed)]
+    stopping = []
+    signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
+    with Stack(args.out, ports) as stack:
+        sitl = stack.start_sitl("--spawn", args.spawn, "--wind", args.wind, "--seed", str(args.seed),
+                                "--airframe", args.airframe, *mode)
+        extra = [a for e in args.endpoint for a in ("--endpoint", e)]
+        ap = stack.start_autopilot("--airframe", args.airframe, *extra)
+        time.sleep(0.5)
+        if not (sitl.running() and ap.running()):
+            print("quadpath up: the stack did not start:\n" + sitl.tail() + "\n" + ap.tail(), file=sys.stderr)
+            return 1
+        print(f"quadpath up: {'lockstep' if args.lockstep else f'real time ×{args.speed:g}'}, logs in {args.out}")
+        print(f"  GCS  (QGroundControl, MAVProxy)  udp 127.0.0.1:{gcs_remote}   (autopilot binds {gcs_bind})")
+        print(f"  API  (MAVSDK, pymavlink)          udp 127.0.0.1:{api_remote}   (autopilot binds {api_bind})")
+        for e in args.endpoint:
+            print(f"  extra                             udp {e}")
+        print(f"  zenoh truth + sim control         tcp/127.0.0.1:{args.zenoh_port}  quadpath/quad/...")
+        print("  Ctrl-C stops", flush=True)
+        try:
+            while not stopping and sitl.running() and ap.running():
+                time.sleep(0.2)
+        except KeyboardInterrupt:
+            pass
+    print("quadpath up: stopped")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,152 @@
+"""One flight of the whole stack: start the three programs, fly, stop them, compute the metrics."""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from paths import Helix
+from tools.launch import Stack, StackPorts
+from tools.metrics import flight_metrics
+from wire.bus import guidance_status_key, open_session
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class FlightConfig:
+    follower: str = "nlgl"
+    path: str = "helix"
+    laps: float = 2.0
+    wind: str = "none"
+    seed: int = 0
+    lockstep: bool = True
+    speed: float = 1.0  # real-time speed factor (real-time mode only)
+    latency_ms: float = 0.0  # lockstep link latency (QP_LINK_LAT_MS)
+    airframe: str = "table5"
+    rate_hz: float | None = None
+    follower_set: dict = field(default_factory=dict)  # follower parameter / variant overrides
+    gcs_streams: bool = True
+    max_sim_time_s: float = 900.0
+    wall_timeout_s: float | None = None
+
+    def spawn(self) -> tuple[tuple[float, float, float], float]:
+        """Where the vehicle starts: on the ground below the path start, facing along the path
+        (NED position, yaw deg).  A mission starts at home; the flight plan flies to its start."""
+        if self.path == "helix":
+            h = Helix()
+            x, y, _ = h.point(h.gamma_start)
+            return (x, -y, 0.0), -math.degrees(h.heading(h.gamma_start))
+        return (0.0, 0.0, 0.0), 0.0
+
+
+def expected_sim_time(cfg: FlightConfig) -> float:
+    return 60.0 + 45.0 * cfg.laps + 40.0
+
+
+def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | None = None) -> dict:
+    """Fly once; returns the metrics dictionary (also written to run_dir/metrics.json)."""
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.json").write_text(json.dumps(asdict(cfg), indent=2))
+    (north, east, down), yaw_deg = cfg.spawn()
+    truth, summary, record = run_dir / "truth.bin", run_dir / "sitl.json", run_dir / "guidance.json"
+    for stale in (truth, summary, record):
+        stale.unlink(missing_ok=True)
+    mode = [] if cfg.lockstep else ["--realtime", "--speed", str(cfg.speed)]
+    wall_limit = cfg.wall_timeout_s or (900.0 if cfg.lockstep else expected_sim_time(cfg) / cfg.speed * 2 + 60)
+    t0 = time.perf_counter()
+    guidance_rc = None
+    with Stack(run_dir, ports) as stack:
+        stack.start_sitl("--spawn", f"{north},{east},{down}", "--spawn-yaw-deg", str(yaw_deg),
+                         "--airframe", cfg.airframe, "--wind", cfg.wind, "--seed", str(cfg.seed),
+                         "--truth-log", str(truth), "--summary", str(summary),
+                         "--end-after-disarm", "1.0", "--max-sim-time", str(cfg.max_sim_time_s), *mode)
+        ap_args = ["--airframe", cfg.airframe, "--param", f"QP_LINK_LAT_MS={cfg.latency_ms}"]
+        if cfg.lockstep:
+            ap_args += ["--lockstep-wait-client", "60"]
+        if not cfg.gcs_streams:
+            ap_args += ["--gcs-streams", "heartbeat"]
+        stack.start_autopilot(*ap_args)
+        g_args = ["--follower", cfg.follower, "--path", cfg.path, "--laps", str(cfg.laps), "--airframe",
+                  cfg.airframe, "--record", str(record), "--max-sim-time", str(cfg.max_sim_time_s)]
+        g_args += [] if cfg.lockstep else ["--realtime"]
+        if cfg.rate_hz:
+            g_args += ["--rate-hz", str(cfg.rate_hz)]
+        for key, value in cfg.follower_set.items():
+            g_args += ["--set", f"{key}={value}"]
+        guidance = stack.start_guidance(*g_args)
+        watcher = ProgressWatcher(stack, progress) if progress else None
+        try:
+            while guidance.running():
+                if time.perf_counter() - t0 > wall_limit:
+                    log.error("flight exceeded %.0f s of wall time; stopping", wall_limit)
+                    break
+                if not stack.processes["sitl"].running() or not stack.processes["autopilot"].running():
+                    log.error("a process of the stack stopped during the flight")
+                    break
+                if watcher:
+                    watcher.poll()
+                guidance.wait(0.2)
+            guidance_rc = guidance.wait(0.0)
+            stack.processes["sitl"].wait(10.0)  # it ends the log 1 s (simulated) after the disarm
+        finally:
+            if watcher:
+                watcher.close()
+    wall = time.perf_counter() - t0
+    if guidance_rc != 0:
+        log.error("guidance exited with %s:\n%s", guidance_rc, (run_dir / "guidance.log").read_text()[-2000:]
+                  if (run_dir / "guidance.log").exists() else "")
+    if not truth.exists() or not record.exists():
+        metrics = {"follower": cfg.follower, "path": cfg.path, "completed": False, "wall_time_s": wall,
+                   "lockstep": cfg.lockstep, "seed": cfg.seed, "failure": "no truth log or flight record"}
+    else:
+        metrics = flight_metrics(truth, record, summary, wall, cfg.seed,
+                                 extra={"link_latency_ms": cfg.latency_ms, "run_dir": str(run_dir),
+                                        "guidance_exit_code": guidance_rc})
+    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    return metrics
+
+
+class ProgressWatcher:
+    """Follows ``quadpath/<vehicle>/guidance/status`` and reports it every few wall seconds."""
+
+    def __init__(self, stack: Stack, report, every_s: float = 2.0):
+        self.report = report
+        self.every = every_s
+        self._last = time.perf_counter()
+        self._status: dict = {}
+        self._session = open_session(connect=[stack.ports.zenoh_endpoint])
+        self._sub = self._session.declare_subscriber(guidance_status_key(stack.vehicle), self._on_status)
+
+    def _on_status(self, sample) -> None:
+        try:
+            self._status = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            pass
+
+    def poll(self) -> None:
+        now = time.perf_counter()
+        if now - self._last >= self.every and self._status:
+            self._last = now
+            self.report(self._status)
+
+    def close(self) -> None:
+        try:
+            self._sub.undeclare()
+            self._session.close()
+        except Exception:  # closing a zenoh session twice or late must not fail a flight
+            pass
+
+
+def print_progress(status: dict) -> None:
+    gamma = status.get("gamma")
+    g = f"  γ = {gamma:6.2f}" if isinstance(gamma, (int, float)) else ""
+    d = status.get("distance")
+    dist = f"  d = {d:.3f} m" if isinstance(d, (int, float)) else ""
+    print(f"  t = {status.get('t', 0):7.1f} s  {status.get('phase', ''):8s}{g}{dist}", file=sys.stderr, flush=True)

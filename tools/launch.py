@@ -1,0 +1,166 @@
+"""Starting and stopping the three programs: free ports, one log folder per run, clean shutdown.
+
+Every process is started by PID in its own session, its output to ``<run dir>/<name>.log``, and is
+always stopped the same way: SIGTERM, a bounded wait, then SIGKILL.  ``Stack`` is a context manager,
+so a failure or a Ctrl-C in the launcher still stops everything it started.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from wire.mavlink import LOOPBACK
+
+log = logging.getLogger(__name__)
+
+_handed_out: set[int] = set()
+
+
+def free_port(kind: int = socket.SOCK_DGRAM) -> int:
+    """A port on 127.0.0.1 that is free for both UDP and TCP right now (never the same twice here)."""
+    for _ in range(200):
+        with socket.socket(socket.AF_INET, kind) as s:
+            s.bind((LOOPBACK, 0))
+            port = s.getsockname()[1]
+        other = socket.SOCK_STREAM if kind == socket.SOCK_DGRAM else socket.SOCK_DGRAM
+        try:
+            with socket.socket(socket.AF_INET, other) as s:
+                s.bind((LOOPBACK, port))
+        except OSError:
+            continue
+        if port not in _handed_out:
+            _handed_out.add(port)
+            return port
+    raise RuntimeError("no free port on 127.0.0.1")
+
+
+@dataclass(frozen=True)
+class StackPorts:
+    """All the ports of one stack: PX4 SITL's by default, free ones for tests and `fly`."""
+
+    sim: int = 4560
+    gcs_bind: int = 18570
+    gcs_remote: int = 14550
+    api_bind: int = 14580
+    api_remote: int = 14540
+    zenoh: int = 7447
+
+    @classmethod
+    def allocate(cls) -> "StackPorts":
+        return cls(*(free_port() for _ in range(6)))
+
+    @property
+    def zenoh_endpoint(self) -> str:
+        return f"tcp/{LOOPBACK}:{self.zenoh}"
+
+
+@dataclass
+class Process:
+    name: str
+    popen: subprocess.Popen
+    log_path: Path
+    started: float = field(default_factory=time.perf_counter)
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def running(self) -> bool:
+        return self.popen.poll() is None
+
+    def wait(self, timeout: float | None) -> int | None:
+        try:
+            return self.popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def stop(self, grace_s: float = 5.0) -> int:
+        """SIGTERM, wait, SIGKILL: by PID, always bounded."""
+        if self.running():
+            try:
+                os.kill(self.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+            if self.wait(grace_s) is None:
+                log.warning("%s (pid %d) did not stop: killing it", self.name, self.pid)
+                try:
+                    os.kill(self.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                self.wait(grace_s)
+        return self.popen.returncode if self.popen.returncode is not None else -9
+
+    def tail(self, lines: int = 20) -> str:
+        try:
+            return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+        except OSError:
+            return ""
+
+
+class Stack:
+    """The programs of one run, started on ``ports`` with their logs in ``run_dir``."""
+
+    def __init__(self, run_dir: Path, ports: StackPorts | None = None, vehicle: str = "quad",
+                 log_level: str = "INFO"):
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.ports = ports or StackPorts.allocate()
+        self.vehicle = vehicle
+        self.log_level = log_level
+        self.processes: dict[str, Process] = {}
+
+    def __enter__(self) -> "Stack":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop_all()
+
+    def start(self, name: str, module: str, args: list[str]) -> Process:
+        cmd = [sys.executable, "-m", module, *args, "--log-level", self.log_level]
+        log_path = self.run_dir / f"{name}.log"
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        fh = open(log_path, "w")
+        try:
+            popen = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     env=env, start_new_session=True)
+        finally:
+            fh.close()
+        proc = Process(name, popen, log_path)
+        self.processes[name] = proc
+        log.debug("started %s (pid %d): %s", name, proc.pid, " ".join(cmd))
+        return proc
+
+    def start_sitl(self, *extra: str) -> Process:
+        p = self.ports
+        return self.start("sitl", "sitl", ["--port", str(p.sim), "--vehicle", self.vehicle,
+                                           "--zenoh-listen", p.zenoh_endpoint, *extra])
+
+    def start_autopilot(self, *extra: str) -> Process:
+        p = self.ports
+        return self.start("autopilot", "autopilot", [
+            "--sim-port", str(p.sim), "--gcs", f"{p.gcs_bind}:{p.gcs_remote}", "--api", f"{p.api_bind}:{p.api_remote}",
+            "--vehicle", self.vehicle, "--zenoh-connect", p.zenoh_endpoint, *extra])
+
+    def start_guidance(self, *extra: str) -> Process:
+        p = self.ports
+        return self.start("guidance", "guidance", [
+            "--bind-port", str(p.api_remote), "--autopilot-port", str(p.api_bind), "--vehicle", self.vehicle,
+            "--zenoh-connect", p.zenoh_endpoint, *extra])
+
+    def stop(self, name: str, grace_s: float = 5.0) -> int | None:
+        proc = self.processes.get(name)
+        return None if proc is None else proc.stop(grace_s)
+
+    def stop_all(self, grace_s: float = 5.0) -> dict[str, int]:
+        # guidance first (it talks to the autopilot), the simulator last (it owns the truth log)
+        order = [n for n in ("guidance", "autopilot", "sitl") if n in self.processes]
+        order += [n for n in self.processes if n not in order]
+        return {name: self.processes[name].stop(grace_s) for name in order}

@@ -1,0 +1,171 @@
+"""Metrics of a flight, from the simulator's ground-truth log (DESIGN §8 keys) — never from telemetry.
+
+Distance = minimum distance from the true position to the path; yaw error = vehicle yaw minus the
+path tangent heading at the closest point, wrapped to ±180°.  Laps are counted from the moment the
+follower took over at the path start: lap k ends when the closest point passes k laps of γ, found
+with the same forward-only search the followers use.  Control effort is eq. (49): the mean over the
+lap of (Σ|du_mi/dt|)/4, motor commands in %.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path as FilePath
+
+import numpy as np
+
+from paths import Path, path_from_description
+from wire.truth import TruthLog
+
+#: the survey's Table 6 (steady state, one lap) and Table 7 (100 s of wind)
+PAPER_TABLE6 = {
+    "backstepping": {"lap_time_s": 44.6306, "mean_distance_m": 0.0016, "mean_abs_yaw_error_deg": 1.6094,
+                     "mean_speed_mps": 0.4451, "computational_effort": 57.3895},
+    "feedback-linearisation": {"lap_time_s": 40.7400, "mean_distance_m": 0.0078, "mean_abs_yaw_error_deg": 3.0522,
+                               "mean_speed_mps": 0.4874, "computational_effort": 1.4877},
+    "nlgl": {"lap_time_s": 40.3800, "mean_distance_m": 0.0198, "mean_abs_yaw_error_deg": 2.6953,
+             "mean_speed_mps": 0.4897, "computational_effort": 1.0},
+    "carrot": {"lap_time_s": 40.3800, "mean_distance_m": 0.0194, "mean_abs_yaw_error_deg": 2.6949,
+               "mean_speed_mps": 0.4897, "computational_effort": 1.0147},
+}
+PAPER_TABLE7 = {
+    "backstepping": {"mean_distance_m": 0.0859, "mean_abs_yaw_error_deg": 2.5096, "mean_speed_mps": 0.3935,
+                     "gamma_travelled": 12.3731},
+    "feedback-linearisation": {"mean_distance_m": 0.4491, "mean_abs_yaw_error_deg": 0.8709,
+                               "mean_speed_mps": 0.1761, "gamma_travelled": 2.7191},
+    "nlgl": {"mean_distance_m": 0.1396, "mean_abs_yaw_error_deg": 14.9657, "mean_speed_mps": 0.4381,
+             "gamma_travelled": 13.6861},
+    "carrot": {"mean_distance_m": 0.1377, "mean_abs_yaw_error_deg": 14.0547, "mean_speed_mps": 0.4385,
+               "gamma_travelled": 13.8209},
+}
+
+
+class Track:
+    """The truth log seen against a path, from ``t_start`` on: per sample t, position (paper frame),
+    closest γ, distance, yaw error (rad), speed and motor commands."""
+
+    def __init__(self, truth: TruthLog, path: Path, t_start: float, t_end: float | None = None):
+        t = truth["t"]
+        keep = t >= t_start - 1e-9
+        if t_end is not None:
+            keep &= t <= t_end + 1e-9
+        self.t = t[keep]
+        self.position = np.stack((truth["north"][keep], -truth["east"][keep], -truth["down"][keep]), axis=1)
+        yaw = -truth["yaw"][keep]  # paper frame
+        self.speed = np.linalg.norm(truth.columns("vn", "ve", "vd")[keep], axis=1)
+        self.commands = truth.columns("cmd1", "cmd2", "cmd3", "cmd4")[keep]
+        n = len(self.t)
+        self.gamma = np.empty(n)
+        self.distance = np.empty(n)
+        heading = np.empty(n)
+        g = path.gamma_start
+        for i, p in enumerate(self.position):
+            c = path.closest((float(p[0]), float(p[1]), float(p[2])), g)
+            g = c.gamma
+            self.gamma[i], self.distance[i] = g, c.distance
+            heading[i] = path.heading(g)
+        self.yaw_error = (yaw - heading + math.pi) % (2.0 * math.pi) - math.pi
+        self.path = path
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def index_at_gamma(self, gamma: float) -> int | None:
+        """First sample whose closest point is at or past ``gamma``."""
+        hits = np.nonzero(self.gamma >= gamma - 1e-12)[0]
+        return int(hits[0]) if len(hits) else None
+
+    def segment(self, i0: int, i1: int) -> dict:
+        """Metrics over samples [i0, i1)."""
+        sl = slice(i0, i1)
+        t = self.t[sl]
+        if len(t) < 2:
+            return {}
+        dt = np.diff(self.t[i0:i1 + 1]) if i1 < len(self.t) else np.diff(t)
+        du = np.abs(np.diff(self.commands[i0:i1 + 1], axis=0)) if i1 < len(self.t) else np.abs(np.diff(self.commands[sl], axis=0))
+        effort = float(np.mean(du.sum(axis=1) / 4.0 / dt[:len(du)])) if len(du) else 0.0
+        end_t = self.t[i1] if i1 < len(self.t) else t[-1]
+        return {
+            "lap_time_s": float(end_t - t[0]),
+            "mean_distance_m": float(np.mean(self.distance[sl])),
+            "max_distance_m": float(np.max(self.distance[sl])),
+            "mean_abs_yaw_error_deg": float(np.degrees(np.mean(np.abs(self.yaw_error[sl])))),
+            "mean_yaw_error_deg": float(np.degrees(np.mean(self.yaw_error[sl]))),
+            "mean_speed_mps": float(np.mean(self.speed[sl])),
+            "gamma_travelled": float((self.gamma[i1] if i1 < len(self.t) else self.gamma[-1]) - self.gamma[i0]),
+            "control_effort": effort,
+        }
+
+    def laps(self, lap_gamma: float, laps: float) -> list[dict]:
+        """One entry per lap flown; a fractional last lap ends where the flight was asked to stop."""
+        out = []
+        start = 0
+        for k in range(1, int(math.ceil(laps - 1e-9)) + 1):
+            end = self.index_at_gamma(self.path.gamma_start + min(k, laps) * lap_gamma)
+            if end is None:
+                break
+            lap = self.segment(start, end)
+            lap["lap"] = k
+            out.append(lap)
+            start = end
+        return out
+
+
+def read_json(path) -> dict:
+    p = FilePath(path)
+    return json.loads(p.read_text()) if p.exists() else {}
+
+
+def flight_metrics(truth_path, record_path, sitl_summary_path=None, wall_time_s: float | None = None,
+                   seed: int | None = None, extra: dict | None = None) -> dict:
+    """The metrics JSON of one `quadpath fly` (contract keys first, then the rest)."""
+    record = read_json(record_path)
+    summary = read_json(sitl_summary_path) if sitl_summary_path else {}
+    truth = TruthLog.read(truth_path)
+    follower = record.get("follower")
+    laps_wanted = int(math.ceil(record.get("laps", 0) - 1e-9))
+    laps: list[dict] = []
+    if record.get("path_spec") and "follow" in record.get("events", {}):
+        path = path_from_description(record["path_spec"])
+        land_t = record["events"].get("land")
+        track = Track(truth, path, record["events"]["follow"], land_t)
+        laps = track.laps(record.get("lap_gamma", path.lap_gamma), record.get("laps", 0))
+    completed = bool(record.get("phase") == "done" and record.get("failure") is None and len(laps) == laps_wanted
+                     and laps_wanted > 0)
+    last = laps[-1] if laps else {}
+    compute = record.get("compute", {})
+    out = {
+        "follower": follower,
+        "path": record.get("path"),
+        "completed": completed,
+        "lap_time_s": last.get("lap_time_s"),
+        "mean_distance_m": last.get("mean_distance_m"),
+        "max_distance_m": last.get("max_distance_m"),
+        "mean_abs_yaw_error_deg": last.get("mean_abs_yaw_error_deg"),
+        "mean_speed_mps": last.get("mean_speed_mps"),
+        "gamma_travelled": last.get("gamma_travelled"),
+        "control_effort": last.get("control_effort"),
+        "compute_us_mean": compute.get("mean_us"),
+        "sim_time_s": summary.get("sim_time_s", float(truth["t"][-1]) if len(truth) else 0.0),
+        "wall_time_s": wall_time_s,
+        "realtime_factor": summary.get("realtime_factor"),
+        "lockstep": record.get("lockstep"),
+        "seed": seed,
+        "laps": laps,
+        "laps_requested": record.get("laps"),
+        "variants": record.get("variants", {}),
+        "follower_params": record.get("params", {}),
+        "follower_rate_hz": record.get("rate_hz"),
+        "compute_us": compute,
+        "events_s": record.get("events", {}),
+        "failure": record.get("failure"),
+        "wind": truth.header.get("wind"),
+        "airframe": truth.header.get("airframe"),
+        "physics_us_per_step": summary.get("physics_us_per_step"),
+        "truth_rows": len(truth),
+        "paper_table6": PAPER_TABLE6.get(follower),
+    }
+    if extra:
+        out.update(extra)
+    return out

@@ -1,0 +1,136 @@
+"""MAVLink set-up shared by the three programs: the dialect, UDP endpoints, quadpath's own commands.
+
+Every program speaks MAVLink 2 (common dialect) over UDP on 127.0.0.1.  ``UdpEndpoint`` is one
+socket with PX4 SITL's addressing rule (reference/mavlink-px4-compat-facts.md §2): it sends to a
+configured remote until the first datagram arrives, then latches that sender as its partner.
+Malformed input never raises: bad frames are counted and dropped (DESIGN §9).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402  (needs MAVLINK20 first)
+
+log = logging.getLogger(__name__)
+
+LOOPBACK = "127.0.0.1"
+
+#: quadpath's lockstep-client registration (DESIGN §5), in the MAV_CMD_USER range:
+#: param1 = 1 register / 0 unregister, param2 = message id the client answers (e.g. ODOMETRY 331),
+#: param3 = that message's interval in µs.  While registered, each such sample must be answered by
+#: a setpoint carrying the sample's timestamp before the autopilot passes the tick it is due at.
+CMD_LOCKSTEP_CLIENT = mavlink.MAV_CMD_USER_1
+
+#: Component ids used by quadpath's programs.
+COMP_AUTOPILOT = mavlink.MAV_COMP_ID_AUTOPILOT1  # 1, what MAVSDK calls "has_autopilot"
+COMP_SIMULATOR = 200  # as PX4's Gazebo plugin
+COMP_ONBOARD = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191, the guidance (companion computer)
+
+
+class UdpEndpoint:
+    """A UDP socket that speaks MAVLink 2 to one partner.
+
+    ``bind``: local (host, port); ``remote``: where to send before anyone has written to us.
+    With ``latch`` the first sender becomes the partner, as PX4 does for localhost."""
+
+    def __init__(self, bind: tuple[str, int] | None, remote: tuple[str, int] | None,
+                 system_id: int, component_id: int, latch: bool = True, name: str = "link"):
+        self.name = name
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
+        self.sock.bind(bind if bind is not None else (LOOPBACK, 0))
+        self.sock.setblocking(False)
+        self.remote = remote
+        self.latch = latch
+        self.partner_latched = False
+        self.mav = mavlink.MAVLink(self, srcSystem=system_id, srcComponent=component_id)
+        self.mav.robust_parsing = True
+        self.rx_messages = 0
+        self.rx_dropped = 0
+        self.tx_messages = 0
+        self.tx_errors = 0
+
+    # pymavlink calls file.write(buf) from MAVLink.send()
+    def write(self, data: bytes) -> None:
+        if self.remote is None:
+            return
+        try:
+            self.sock.sendto(data, self.remote)
+            self.tx_messages += 1
+        except OSError:
+            self.tx_errors += 1
+
+    def send(self, msg) -> None:
+        self.mav.send(msg)
+
+    def send_all(self, msgs, max_datagram: int = 1400) -> None:
+        """Send several messages packed into as few datagrams as fit (PX4 does the same)."""
+        mav = self.mav
+        chunk = bytearray()
+        for msg in msgs:
+            buf = msg.pack(mav)
+            mav.seq = (mav.seq + 1) % 256
+            if chunk and len(chunk) + len(buf) > max_datagram:
+                self.write(bytes(chunk))
+                chunk = bytearray()
+            chunk += buf
+        if chunk:
+            self.write(bytes(chunk))
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    @property
+    def local_port(self) -> int:
+        return self.sock.getsockname()[1]
+
+    def receive(self) -> list:
+        """Every message waiting on the socket, in arrival order (never blocks, never raises)."""
+        return [msg for msg, _ in self.receive_with_sender()]
+
+    def receive_with_sender(self) -> list:
+        """Like ``receive``, as (message, sender address) pairs."""
+        out = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except OSError:  # e.g. ICMP errors surfacing on the socket
+                return out
+            if self.latch and not self.partner_latched:
+                self.remote = addr
+                self.partner_latched = True
+                log.info("%s: partner %s:%d", self.name, *addr)
+            try:
+                msgs = self.mav.parse_buffer(data) or []
+            except Exception:  # pymavlink raises on some malformed frames even when robust
+                self.rx_dropped += 1
+                self.mav.buf = bytearray()
+                self.mav.buf_index = 0
+                continue
+            for m in msgs:
+                if m.get_type() == "BAD_DATA" or m.get_msgId() < 0:
+                    self.rx_dropped += 1
+                else:
+                    self.rx_messages += 1
+                    out.append((m, addr))
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def send_statustext(endpoint: UdpEndpoint, severity: int, text: str) -> None:
+    endpoint.send(mavlink.MAVLink_statustext_message(severity, text[:50].encode()))
+
+
+def finite(*values: float) -> bool:
+    """All values are finite numbers (input hygiene for anything from the network)."""
+    for v in values:
+        if not (v == v) or v in (float("inf"), float("-inf")):
+            return False
+    return True

@@ -1,0 +1,112 @@
+"""Ground truth: the simulator's log file (every HIL step) and its zenoh sample.
+
+The log is what metrics are computed from.  Layout: a magic line, one JSON header line (columns and
+run facts, nothing wall-clock, so equal runs give equal bytes), then little-endian float64 rows.
+All vectors are MAVLink frames: NED world, FRD body, ZYX Euler angles in rad.
+"""
+
+from __future__ import annotations
+
+import json
+from array import array
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+MAGIC = b"QPTRUTH1\n"
+
+COLUMNS = (
+    "t",
+    "north", "east", "down",
+    "vn", "ve", "vd",
+    "roll", "pitch", "yaw",
+    "p", "q", "r",
+    "u", "v", "w",
+    "rpm1", "rpm2", "rpm3", "rpm4",
+    "cmd1", "cmd2", "cmd3", "cmd4",  # motor commands, % throttle, held over the next step
+    "wind_n", "wind_e", "wind_d",  # wind force on the vehicle, N
+    "armed", "on_ground",
+)
+
+
+class TruthLogWriter:
+    """Appends rows; flushes every ``flush_rows`` so a killed run still leaves a readable log."""
+
+    def __init__(self, path: str | Path, header: dict[str, Any], flush_rows: int = 250):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(self.path, "wb")
+        head = dict(header)
+        head["columns"] = list(COLUMNS)
+        self._fh.write(MAGIC)
+        self._fh.write(json.dumps(head, sort_keys=True).encode() + b"\n")
+        self._rows = array("d")
+        self._flush_every = flush_rows * len(COLUMNS)
+        self.rows_written = 0
+
+    def append(self, row) -> None:
+        self._rows.extend(row)
+        if len(self._rows) >= self._flush_every:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._rows:
+            self._fh.write(self._rows.tobytes())  # array is native-endian: little on x86/arm
+            self.rows_written += len(self._rows) // len(COLUMNS)
+            self._rows = array("d")
+            self._fh.flush()
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self.flush()
+            self._fh.close()
+
+
+class TruthLog:
+    """A truth log read back: ``log["north"]`` is a column, ``log.header`` the run facts."""
+
+    def __init__(self, header: dict[str, Any], data: np.ndarray):
+        self.header = header
+        self.data = data
+        self._index = {name: i for i, name in enumerate(header["columns"])}
+
+    @classmethod
+    def read(cls, path: str | Path) -> "TruthLog":
+        raw = Path(path).read_bytes()
+        if not raw.startswith(MAGIC):
+            raise ValueError(f"{path}: not a quadpath truth log")
+        end = raw.index(b"\n", len(MAGIC))
+        header = json.loads(raw[len(MAGIC):end])
+        body = raw[end + 1:]
+        width = len(header["columns"])
+        usable = len(body) // (8 * width) * 8 * width
+        data = np.frombuffer(body[:usable], dtype="<f8").reshape(-1, width)
+        return cls(header, data)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[:, self._index[name]]
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def columns(self, *names: str) -> np.ndarray:
+        return self.data[:, [self._index[n] for n in names]]
+
+
+def truth_sample(row) -> dict[str, Any]:
+    """The zenoh ``quadpath/<vehicle>/truth`` payload for one log row (JSON-friendly)."""
+    r = list(row)
+    return {
+        "t": r[0],
+        "position_ned": r[1:4],
+        "velocity_ned": r[4:7],
+        "euler_ned": r[7:10],
+        "rates_frd": r[10:13],
+        "velocity_frd": r[13:16],
+        "motor_rpm": r[16:20],
+        "motor_command_percent": r[20:24],
+        "wind_force_ned": r[24:27],
+        "armed": bool(r[27]),
+        "on_ground": bool(r[28]),
+    }
