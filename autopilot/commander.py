@@ -125,6 +125,7 @@ class Commander:
             return DENIED
         self.armed = False
         self.failsafe = None
+        self._offboard_ref = None
         if self.mode in (FlightMode.LAND, FlightMode.RTL, FlightMode.TAKEOFF):
             self.mode = FlightMode.LOITER
         self.notify(INFO, f"Disarmed{': ' + reason if reason else ''}")

@@ -33,7 +33,7 @@ from autopilot.setpoints import SetpointRejected, decode_actuator_target, decode
 from autopilot.telemetry import Telemetry, heartbeat
 from wire.bus import autopilot_status_key
 from wire.geodesy import Home
-from wire.mavlink import UdpEndpoint, mavlink
+from wire.mavlink import CMD_LOCKSTEP_CLIENT, UdpEndpoint, mavlink
 from wire.px4 import decode_custom_mode
 
 log = logging.getLogger(__name__)
@@ -140,12 +140,16 @@ class FlightController:
 
     # --- lockstep client ------------------------------------------------------------------------
     def register_lockstep_client(self, link: Link, interval_us: int) -> int:
+        """(Re-)register the sender; between runs of a campaign this changes the sample interval."""
         _, addr = self._current_sender
+        if self.lockstep is not None:
+            self.unregister_lockstep_client("registering again")
         self.lockstep = LockstepClient(addr, M.MAVLINK_MSG_ID_ODOMETRY, interval_us,
                                        int(round(self.params["QP_LINK_LAT_MS"] * 1000)))
         self._lockstep_link = link
+        # the first sample at the very next tick: a campaign run starts where the vehicle was reset
         start = self.time_us if self.last_tick_us is None else self.last_tick_us + 1
-        link.set_interval(M.MAVLINK_MSG_ID_ODOMETRY, interval_us, start, aligned=True)
+        link.set_interval(M.MAVLINK_MSG_ID_ODOMETRY, interval_us, start)
         log.info("lockstep client %s:%d registered on %s (ODOMETRY every %d µs)", *addr, link.name, interval_us)
         return M.MAV_RESULT_ACCEPTED
 
@@ -179,7 +183,8 @@ class FlightController:
     # --- message routing ------------------------------------------------------------------------
     def _route(self, link: Link, msg, addr) -> None:
         client = self.lockstep
-        if client is not None and link is self._lockstep_link and addr == client.address:
+        if client is not None and link is self._lockstep_link and addr == client.address \
+                and not _is_lockstep_command(msg):
             client.receive(msg)  # applied at the tick it is due
         else:
             self._handle(link, msg, addr)
@@ -356,3 +361,8 @@ class FlightController:
         for link in self.links:
             link.endpoint.send(hb)
         self.hil.send(hb)
+
+
+def _is_lockstep_command(msg) -> bool:
+    """Registration is protocol, not flight: it is handled on arrival, never held in a batch."""
+    return msg.get_type() == "COMMAND_LONG" and msg.command == CMD_LOCKSTEP_CLIENT

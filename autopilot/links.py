@@ -80,9 +80,9 @@ class Link:
         hz = DEFAULT_RATES[self.mode].get(msg_id)
         return None if hz is None else int(round(1e6 / hz))
 
-    def set_interval(self, msg_id: int, interval_us: float, now_us: int, aligned: bool = False) -> None:
+    def set_interval(self, msg_id: int, interval_us: float, now_us: int) -> None:
         """SET_MESSAGE_INTERVAL semantics: -1 stops, 0 restores the default, else µs between sends.
-        ``aligned`` starts the stream on a multiple of the interval (the lockstep sample stream)."""
+        The stream's first message goes out at the first tick at or after ``now_us``."""
         if interval_us < 0:
             self.streams.pop(msg_id, None)
             return
@@ -90,9 +90,7 @@ class Link:
         if interval is None:
             self.streams.pop(msg_id, None)
             return
-        interval = max(interval, 1)
-        start = -(-now_us // interval) * interval if aligned else now_us
-        self.streams[msg_id] = Stream(interval, start)
+        self.streams[msg_id] = Stream(max(interval, 1), now_us)
 
     def interval_us(self, msg_id: int) -> int:
         s = self.streams.get(msg_id)

@@ -6,13 +6,12 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import signal
 import sys
 from pathlib import Path
 
 from airframes import DEFAULT_AIRFRAME, load_airframe
-from guidance.flight_plan import PathFlight, Phase
+from guidance.flight_plan import PathFlight, Phase, flight_document
 from guidance.followers import FOLLOWERS, PARAMS_FILE, FollowerError, follower_params, make_follower
 from guidance.offboard import LinkLost, OffboardLink
 from guidance.path_choice import PATHS, build_path
@@ -47,6 +46,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", dest="lockstep", action="store_true", default=True)
     mode.add_argument("--realtime", dest="lockstep", action="store_false")
+    ap.add_argument("--serve", action="store_true",
+                    help="serve a campaign's runs from quadpath/<vehicle>/guidance/run instead of one flight")
     ap.add_argument("--record", type=Path, help="write the flight record (events, compute time) here")
     ap.add_argument("--connect-timeout", type=float, default=30.0, help="wall s to wait for the autopilot")
     ap.add_argument("--sample-timeout", type=float, default=10.0, help="wall s without telemetry = link lost")
@@ -86,6 +87,8 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, stop)
     flight = None
     code = 1
+    if args.serve:
+        return serve(args, link, session, airframe, stopping)
     try:
         link.connect(args.connect_timeout)
         path, lap_gamma = build_path(args.path, args.laps, link)
@@ -127,29 +130,31 @@ def main(argv=None) -> int:
     return code
 
 
+def serve(args, link, session, airframe, stopping: list) -> int:
+    if session is None:
+        log.error("--serve takes its runs over zenoh: it cannot run with --no-zenoh")
+        return 2
+    from guidance.service import GuidanceService
+
+    service = GuidanceService(link, session, args.vehicle, airframe, args.params)
+    signal.signal(signal.SIGTERM, lambda *_: setattr(service, "stop", True))
+    signal.signal(signal.SIGINT, lambda *_: setattr(service, "stop", True))
+    try:
+        link.connect(args.connect_timeout)
+        service.serve()
+        return 0
+    except LinkLost as exc:
+        log.error("%s", exc)
+        return 1
+    finally:
+        link.close()
+        session.close()
+
+
 def write_record(path: Path, args, params: dict, flight: PathFlight, rate: float) -> None:
-    f = flight.follower
-    rec = flight.record
-    out = {
-        "follower": f.name,
-        "path": args.path,
-        "laps": args.laps,
-        "rate_hz": rate,
-        "lockstep": args.lockstep,
-        "params": {k: v for k, v in params.items() if isinstance(v, (int, float, str, bool))},
-        "variants": f.variants(),
-        "phase": flight.phase.value,
-        "failure": rec.failure,
-        "events": rec.events,
-        "lap_times": rec.lap_times,
-        "samples": rec.samples,
-        "compute": rec.compute_summary(),
-        "path_spec": flight.path.describe(),
-        "lap_gamma": flight.lap_gamma,
-        "gamma_final": f.gamma if math.isfinite(f.gamma) else None,
-    }
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=2))
+    doc = flight_document(flight, args.path, args.laps, rate, args.lockstep, params)
+    path.write_text(json.dumps(doc, indent=2))
 
 
 if __name__ == "__main__":

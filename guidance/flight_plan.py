@@ -244,3 +244,107 @@ class PathFlight:
                 self._hold = PositionYaw(state.x, state.y, state.z, state.psi)
             return self._hold
         return self.start
+
+
+class AirborneRun:
+    """One run of a campaign: the simulator has just put the vehicle somewhere in the air; take it
+    over at the first sample and follow the path for ``duration_s`` simulated seconds.
+
+    The autopilot is re-initialised through MAVLink in the first answer: disarm and arm again (forced,
+    in the air), which resets its integrators, and OFFBOARD; the follower's first setpoint closes the
+    same batch, so everything takes effect at the run's first control tick."""
+
+    def __init__(self, link: OffboardLink, follower: Follower, duration_s: float, lap_gamma: float):
+        self.link = link
+        self.follower = follower
+        self.path = follower.path
+        self.duration = duration_s
+        self.lap_gamma = lap_gamma
+        self.record = FlightRecord()
+        self.t0: float | None = None
+        self.phase = Phase.PREPARE
+        self._hold: PositionYaw | None = None
+
+    @property
+    def finished(self) -> bool:
+        return self.phase in (Phase.DONE, Phase.FAILED)
+
+    def step(self, state: VehicleState):
+        rec = self.record
+        rec.samples += 1
+        t = state.t
+        out: list = []
+        st = self.link.status
+        if self.t0 is None:
+            self.t0 = t
+            rec.events["reinit"] = t
+            for command in (M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE):
+                st.acks.pop(command, None)
+            force = 21196
+            out += [self.link.command_message(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, force),
+                    self.link.command_message(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, force),
+                    self.link.command_message(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                                              | M.MAV_MODE_FLAG_SAFETY_ARMED, MainMode.OFFBOARD, 0)]
+            try:
+                self.follower.reset(state)
+            except FollowerError as why:
+                return self._fail(state, out, str(why))
+            rec.events["follow"] = t
+            self.phase = Phase.FOLLOW
+        elif self.phase == Phase.FOLLOW and t - self.t0 > 1.0:
+            refused = [c for c in (M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE)
+                       if st.acks.get(c) != M.MAV_RESULT_ACCEPTED]
+            if refused:
+                return self._fail(state, out, f"re-initialisation not acknowledged: commands {refused}")
+        if self.phase != Phase.FOLLOW:
+            return out, self._hold_setpoint(state)
+        if t - self.t0 >= self.duration - 1e-9:
+            rec.events["done"] = t
+            self.phase = Phase.DONE
+            return out, self._hold_setpoint(state)
+        try:
+            t_start = time.perf_counter_ns()
+            setpoint = self.follower.update(state)
+            rec.compute_ns.append(time.perf_counter_ns() - t_start)
+        except FollowerError as why:
+            return self._fail(state, out, str(why))
+        while self.follower.gamma >= self.path.gamma_start + (len(rec.lap_times) + 1) * self.lap_gamma - 1e-12:
+            rec.lap_times.append(t)
+        return out, setpoint
+
+    def _fail(self, state: VehicleState, out: list, why: str):
+        log.error("run failed: %s", why)
+        self.record.failure = why
+        self.record.events.setdefault("failed", state.t)
+        self.phase = Phase.FAILED
+        return out, self._hold_setpoint(state)
+
+    def _hold_setpoint(self, state: VehicleState) -> PositionYaw:
+        if self._hold is None:
+            self._hold = PositionYaw(state.x, state.y, state.z, state.psi)
+        return self._hold
+
+
+def flight_document(plan, path_name: str, laps: float | None, rate_hz: float, lockstep: bool,
+                    params: dict) -> dict:
+    """The flight record as JSON for the metrics: follower, settings, events, compute time."""
+    f, rec = plan.follower, plan.record
+    return {
+        "follower": f.name,
+        "path": path_name,
+        "laps": laps,
+        "duration_s": getattr(plan, "duration", None),
+        "rate_hz": rate_hz,
+        "lockstep": lockstep,
+        "params": {k: v for k, v in params.items() if isinstance(v, (int, float, str, bool))},
+        "variants": f.variants(),
+        "phase": plan.phase.value,
+        "failure": rec.failure,
+        "events": rec.events,
+        "lap_times": rec.lap_times,
+        "samples": rec.samples,
+        "compute": rec.compute_summary(),
+        "path_spec": plan.path.describe(),
+        "lap_gamma": plan.lap_gamma,
+        "gamma_final": f.gamma if math.isfinite(f.gamma) else None,
+    }

@@ -160,6 +160,8 @@ class OffboardLink:
         self.command_now(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ODOMETRY, sample_interval_us)
 
     def register_lockstep(self, sample_interval_us: int) -> None:
+        """Register (or register again, with another interval) as the lockstep client."""
+        self.lockstep = False
         result = self.command_now(CMD_LOCKSTEP_CLIENT, 1, M.MAVLINK_MSG_ID_ODOMETRY, sample_interval_us)
         if result != M.MAV_RESULT_ACCEPTED:
             raise LinkLost(f"the autopilot refused the lockstep registration ({result})")
@@ -167,6 +169,13 @@ class OffboardLink:
 
     def next_sample(self, timeout_s: float) -> VehicleState:
         """The next ODOMETRY sample as a state (wall-time bound: the autopilot may be gone)."""
+        state = self.try_sample(timeout_s)
+        if state is None:
+            raise LinkLost(f"no telemetry for {timeout_s} s")
+        return state
+
+    def try_sample(self, timeout_s: float) -> VehicleState | None:
+        """The next sample, or None after ``timeout_s`` (a paused simulation sends none)."""
         deadline = time.perf_counter() + timeout_s
         while True:
             sample = self._apply_until_sample()
@@ -178,7 +187,7 @@ class OffboardLink:
                 return state_from_odometry(sample)
             remaining = deadline - time.perf_counter()
             if remaining <= 0:
-                raise LinkLost(f"no telemetry for {timeout_s} s")
+                return None
             if select.select([self.endpoint.sock], [], [], remaining)[0]:
                 self._read()
 

@@ -2,9 +2,11 @@
 
 Ops (JSON payloads, JSON answers):
   status                          -> time, paused, armed, position, on_ground, wind, log rows
-  pause / resume                  -> hold or release simulated time
-  reset   {position_ned, yaw_deg, airborne, rpm, log}
-                                  -> move the vehicle (time keeps running); ``log`` starts a new truth log
+  pause / resume {for_s}          -> hold or release simulated time; with for_s, pause again by itself
+                                     after exactly that much simulated time (a campaign run's length)
+  reset   {position_ned, yaw_deg, airborne, rpm, log, wind: {model, seed}}
+                                  -> move the vehicle (time keeps running, the wind's clock restarts);
+                                     ``log`` starts a new truth log
   wind    {model: none|paper, seed}
 Queries are answered from the simulator's own loop, between HIL steps, so a reset never lands in the
 middle of a step.  Bad requests get {"ok": false, "error": ...}; nothing here can stop the loop.
@@ -47,11 +49,21 @@ class ControlPlane:
             server.paused = True
             return status(server)
         if op == "resume":
-            server.paused = False
+            if payload.get("for_s") is not None:
+                seconds = float(payload["for_s"])
+                if not 0.0 < seconds < 1e6:
+                    raise ValueError("for_s must be a positive number of simulated seconds")
+                server.run_for(seconds)
+            else:
+                server.pause_at = None
+                server.paused = False
             return status(server)
         if op == "reset":
             initial = InitialState.from_dict(payload)
+            wind = payload.get("wind")
             sim.place(initial)
+            sim.set_wind(make_wind(str(wind.get("model", "none")), int(wind.get("seed", 0))) if wind
+                         else sim.wind)
             if "log" in payload:
                 path = Path(payload["log"]) if payload["log"] else None
                 server.recorder.rotate(path, {"initial_state": payload, "start_time_s": sim.t})
@@ -75,4 +87,5 @@ def status(server) -> dict:
         "wind": sim.wind.describe(),
         "truth_rows": server.recorder.rows,
         "finished": server.finished,
+        "pause_at": server.pause_at,
     }

@@ -69,6 +69,7 @@ class HilServer:
         self.summary_path = summary_path
         self.reply_timeout = reply_timeout_s
         self.paused = False
+        self.pause_at: float | None = None  # simulated time at which to pause by itself
         self.ground_truth_every = 1  # HIL_STATE_QUATERNION every step unless the autopilot asks otherwise
         self.stats = PacingStats()
         self._was_armed = False
@@ -122,8 +123,6 @@ class HilServer:
                 sim.apply_actuators(reply.controls, armed)
                 self._track_arming(armed)
                 return
-            if self.paused:
-                return
             if time.perf_counter() - sent >= self.reply_timeout:
                 if not warned:
                     log.warning("no HIL_ACTUATOR_CONTROLS for t=%.3f s: autopilot not answering", sim.t)
@@ -144,8 +143,6 @@ class HilServer:
                     got = self._handle(msg, want_actuators_for)
                     if got is not None:
                         return got
-            if self.paused and want_actuators_for is not None:
-                return None
             if time.perf_counter() >= deadline or self.finished:
                 return None
 
@@ -185,8 +182,16 @@ class HilServer:
         elif self._was_armed and self._disarmed_at is None:
             self._disarmed_at = self.sim.t
 
+    def run_for(self, seconds: float) -> None:
+        """Resume now and pause by itself after exactly ``seconds`` of simulated time."""
+        self.pause_at = self.sim.t + seconds
+        self.paused = False
+
     def _check_limits(self) -> None:
         lim, t = self.limits, self.sim.t
+        if self.pause_at is not None and t >= self.pause_at - 1e-9:
+            self.pause_at = None
+            self.paused = True
         if lim.max_sim_time_s is not None and t >= lim.max_sim_time_s - 1e-9:
             log.info("simulated time limit %.1f s reached", lim.max_sim_time_s)
             self.finished = True

@@ -34,6 +34,11 @@ def guidance_status_key(vehicle: str) -> str:
     return f"quadpath/{vehicle}/guidance/status"
 
 
+def guidance_run_key(vehicle: str) -> str:
+    """A guidance serving a campaign takes its runs here (``python -m guidance --serve``)."""
+    return f"quadpath/{vehicle}/guidance/run"
+
+
 def check_loopback(endpoint: str) -> str:
     """Endpoints are tcp/127.0.0.1:port (the project never leaves loopback by default)."""
     if not endpoint.startswith("tcp/") or ":" not in endpoint[4:]:

@@ -1,0 +1,169 @@
+"""A campaign: many runs on one running stack (sitl + autopilot + ``guidance --serve``).
+
+For each run, with simulated time paused: reset the vehicle through ``quadpath/<vehicle>/sim/reset``
+(airborne, zero rates, motors at hover, a fresh truth log, the run's wind), give the guidance its run
+on ``quadpath/<vehicle>/guidance/run``, then ``resume`` for exactly the run's length.  The guidance
+re-initialises the autopilot through MAVLink at the run's first tick (disarm, arm: integrators reset;
+OFFBOARD).  Runs are as deterministic as separate flights, without starting any process again.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from paths import Helix, path_from_description
+from tools.launch import Stack
+from tools.metrics import Track, read_json
+from wire.bus import guidance_run_key, guidance_status_key, open_session, query_json, sim_key
+from wire.truth import TruthLog
+
+log = logging.getLogger(__name__)
+
+RUN_MARGIN_S = 0.1  # simulated time after a run's end: its record is written, then the pause
+HELIX_LAPS = 3  # path length the campaigns use (runs never fly more than this)
+
+
+def helix_description(laps: float = HELIX_LAPS) -> dict:
+    return Helix(gamma_end=2.0 * math.pi * laps + 1.0).describe()
+
+
+@dataclass
+class RunSpec:
+    """One run: a follower from an initial state (NED position, yaw) for ``duration_s``."""
+
+    name: str
+    follower: str
+    position_ned: tuple[float, float, float]
+    yaw_deg: float
+    duration_s: float
+    params: dict = field(default_factory=dict)
+    wind: dict | None = None  # {"model": "paper", "seed": 7}
+    rate_hz: float | None = None
+    path: dict = field(default_factory=helix_description)
+
+
+@dataclass
+class RunResult:
+    spec: RunSpec
+    run_dir: Path
+    record: dict
+    truth: TruthLog
+    track: Track | None
+
+    @property
+    def ok(self) -> bool:
+        return self.track is not None and self.record.get("failure") is None
+
+    @property
+    def t0(self) -> float:
+        return self.record.get("events", {}).get("follow", self.truth.header.get("start_time_s", 0.0))
+
+
+class CampaignStack:
+    """A stack kept up for a whole campaign.  Use as a context manager."""
+
+    def __init__(self, root: Path, airframe: str = "table5", latency_ms: float = 0.0, log_level: str = "WARNING"):
+        self.root = Path(root)
+        self.airframe = airframe
+        self.latency_ms = latency_ms
+        self.stack = Stack(self.root / "stack", log_level=log_level)
+        self.session = None
+        self.vehicle = self.stack.vehicle
+
+    def __enter__(self) -> "CampaignStack":
+        s = self.stack
+        try:
+            s.start_sitl("--spawn", "0,0,0", "--airframe", self.airframe)
+            s.start_autopilot("--airframe", self.airframe, "--lockstep-wait-client", "60",
+                              "--param", f"QP_LINK_LAT_MS={self.latency_ms}", "--gcs-streams", "heartbeat")
+            s.start_guidance("--serve", "--airframe", self.airframe)
+            self.session = open_session(connect=[s.ports.zenoh_endpoint])
+            self._wait_for_guidance()
+            self._sim("pause")
+            self._wait_paused(30.0)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.session is not None:
+            try:
+                self.session.close()
+            except Exception:  # closing late must never hide the real error
+                pass
+            self.session = None
+        self.stack.stop_all()
+
+    # --- plumbing -------------------------------------------------------------------------------
+    def _sim(self, op: str, payload: dict | None = None) -> dict:
+        answer = query_json(self.session, sim_key(self.vehicle, op), payload, timeout_s=10.0)
+        if not answer.get("ok"):
+            raise RuntimeError(f"sim/{op}: {answer.get('error')}")
+        return answer
+
+    def _check_alive(self) -> None:
+        for name, proc in self.stack.processes.items():
+            if not proc.running():
+                raise RuntimeError(f"{name} stopped (exit {proc.popen.returncode}):\n{proc.tail()}")
+
+    def _wait_for_guidance(self, timeout_s: float = 60.0) -> None:
+        seen = []
+        sub = self.session.declare_subscriber(guidance_status_key(self.vehicle), lambda s: seen.append(1))
+        deadline = time.monotonic() + timeout_s
+        try:
+            while not seen:
+                self._check_alive()
+                if time.monotonic() > deadline:
+                    raise TimeoutError("the guidance service did not come up")
+                time.sleep(0.05)
+        finally:
+            sub.undeclare()
+
+    def _wait_paused(self, wall_timeout_s: float) -> dict:
+        deadline = time.monotonic() + wall_timeout_s
+        while True:
+            status = self._sim("status")
+            if status["paused"]:
+                return status
+            self._check_alive()
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"the simulation did not pause (t = {status['t']:.1f} s)")
+            time.sleep(0.05)
+
+    # --- one run --------------------------------------------------------------------------------
+    def run(self, spec: RunSpec, run_dir: Path, wall_timeout_s: float | None = None) -> RunResult:
+        run_dir = Path(run_dir)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        truth_path, record_path = run_dir / "truth.bin", run_dir / "guidance.json"
+        record_path.unlink(missing_ok=True)
+        self._wait_paused(30.0)
+        self._sim("reset", {"position_ned": list(spec.position_ned), "yaw_deg": spec.yaw_deg, "airborne": True,
+                            "log": str(truth_path), "wind": spec.wind or {"model": "none"}})
+        answer = query_json(self.session, guidance_run_key(self.vehicle), {
+            "follower": spec.follower, "params": spec.params, "rate_hz": spec.rate_hz, "path": spec.path,
+            "duration_s": spec.duration_s, "record": str(record_path)}, timeout_s=10.0)
+        if not answer.get("ok"):
+            raise RuntimeError(f"guidance refused the run {spec.name}: {answer.get('error')}")
+        self._sim("resume", {"for_s": spec.duration_s + RUN_MARGIN_S})
+        self._wait_paused(wall_timeout_s or 60.0 + 2.0 * spec.duration_s)
+        deadline = time.monotonic() + 10.0
+        while not record_path.exists():
+            self._check_alive()
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"run {spec.name}: no flight record")
+            time.sleep(0.02)
+        self._sim("reset", {"position_ned": [0.0, 0.0, 0.0], "log": ""})  # close this run's truth log
+        record = read_json(record_path)
+        truth = TruthLog.read(truth_path)
+        track = None
+        if "follow" in record.get("events", {}):
+            t0 = record["events"]["follow"]
+            track = Track(truth, path_from_description(record["path_spec"]), t0, t0 + spec.duration_s)
+        (run_dir / "spec.json").write_text(json.dumps(spec.__dict__, indent=2, default=list))
+        return RunResult(spec, run_dir, record, truth, track)
