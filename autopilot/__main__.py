@@ -6,11 +6,13 @@ import argparse
 import logging
 import signal
 import sys
+from pathlib import Path
 
 from airframes import DEFAULT_AIRFRAME, load_airframe
 from autopilot.flight_controller import FlightController
 from autopilot.links import Link
 from autopilot.params import GAINS_FILE, ParamStore, flight_params, load_gains
+from autopilot.tlog import RecordingEndpoint, TelemetryLog
 from wire.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE, open_session
 from wire.geodesy import Home
 from wire.mavlink import COMP_AUTOPILOT, LOOPBACK, UdpEndpoint, mavlink
@@ -34,6 +36,14 @@ def param_assignment(text: str) -> tuple[str, float]:
     return name.strip(), float(value)
 
 
+def open_endpoint(name: str, ports: tuple[int, int], system_id: int, tlog: Path | None = None) -> UdpEndpoint:
+    """A link's socket: binds 127.0.0.1:BIND, sends to 127.0.0.1:REMOTE until a partner latches."""
+    bind, remote = (LOOPBACK, ports[0]), (LOOPBACK, ports[1])
+    if tlog is None:
+        return UdpEndpoint(bind, remote, system_id, COMP_AUTOPILOT, name=name)
+    return RecordingEndpoint(bind, remote, system_id, COMP_AUTOPILOT, name=name, tlog=TelemetryLog(tlog))
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m autopilot", description=__doc__)
     ap.add_argument("--sim-port", type=int, default=4560, help="simulator UDP port on 127.0.0.1")
@@ -43,6 +53,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="extra GCS-style link BIND:REMOTE (repeatable)")
     ap.add_argument("--gcs-streams", choices=("default", "heartbeat"), default="default",
                     help="telemetry on the GCS link: PX4's defaults, or HEARTBEAT only")
+    ap.add_argument("--tlog", type=Path, metavar="FILE",
+                    help="write a telemetry log (.tlog, both directions) of the GCS link here")
     ap.add_argument("--airframe", default=DEFAULT_AIRFRAME, help="airframe name or .toml file")
     ap.add_argument("--gains", default=str(GAINS_FILE), help="controller gains file (Table 3)")
     ap.add_argument("--home", type=Home.parse, default=Home(), help="lat,lon,alt of the local origin")
@@ -58,6 +70,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--vehicle", default=DEFAULT_VEHICLE, help="name in the zenoh keys")
     ap.add_argument("--zenoh-connect", action="append", default=None, help="zenoh endpoint(s) to connect to")
     ap.add_argument("--no-zenoh", action="store_true")
+    ap.add_argument("--spin-us", type=float, default=200.0,
+                    help="poll this long without sleeping for the next HIL or lockstep message (0: sleep)")
     ap.add_argument("--log-level", default="INFO")
     args = ap.parse_args(argv)
     if not 1 <= args.system_id <= 254:
@@ -81,15 +95,12 @@ def main(argv=None) -> int:
             return 2
     try:
         hil = UdpEndpoint(None, (LOOPBACK, args.sim_port), args.system_id, COMP_AUTOPILOT, latch=False, name="hil")
-        links = [Link("gcs", UdpEndpoint((LOOPBACK, args.gcs[0]), (LOOPBACK, args.gcs[1]), args.system_id,
-                                         COMP_AUTOPILOT, name="gcs"), "normal"),
-                 Link("api", UdpEndpoint((LOOPBACK, args.api[0]), (LOOPBACK, args.api[1]), args.system_id,
-                                         COMP_AUTOPILOT, name="api"), "onboard")]
+        links = [Link("gcs", open_endpoint("gcs", args.gcs, args.system_id, args.tlog), "normal"),
+                 Link("api", open_endpoint("api", args.api, args.system_id), "onboard")]
         if args.gcs_streams == "heartbeat":
             links[0].keep_only({mavlink.MAVLINK_MSG_ID_HEARTBEAT})
         for i, (bind, remote) in enumerate(args.endpoint):
-            links.append(Link(f"extra{i}", UdpEndpoint((LOOPBACK, bind), (LOOPBACK, remote), args.system_id,
-                                                       COMP_AUTOPILOT, name=f"extra{i}"), "normal"))
+            links.append(Link(f"extra{i}", open_endpoint(f"extra{i}", (bind, remote), args.system_id), "normal"))
     except OSError as exc:
         log.error("cannot open the MAVLink links: %s", exc)
         return 2
@@ -98,7 +109,8 @@ def main(argv=None) -> int:
         session = open_session(connect=args.zenoh_connect or [DEFAULT_ENDPOINT])
     fc = FlightController(airframe, params, args.home, hil, links, args.system_id,
                           lockstep_wait_s=args.lockstep_wait_client, lockstep_timeout_s=args.lockstep_timeout,
-                          ground_truth_hz=args.ground_truth_hz, session=session, vehicle=args.vehicle)
+                          ground_truth_hz=args.ground_truth_hz, session=session, vehicle=args.vehicle,
+                          spin_s=args.spin_us * 1e-6)
 
     def stop(signum, _frame):
         log.info("signal %d: stopping", signum)

@@ -133,6 +133,8 @@ class Commander:
 
     def set_mode(self, mode: FlightMode, t: float, est: Estimate | None) -> int:
         if mode == self.mode:
+            if mode == FlightMode.MISSION and est is not None and self.mission is not None:
+                self.mission.start(t, est.state)  # MISSION_START again: go on from the (new) current item
             return ACCEPTED
         if est is None:
             return TEMPORARILY_REJECTED
@@ -191,6 +193,11 @@ class Commander:
 
     def offboard_alive(self, t: float) -> bool:
         return self._offboard is not None and t - self._offboard_t <= self.params["COM_OF_LOSS_T"]
+
+    @property
+    def offboard_direct_actuators(self) -> bool:
+        """The offboard client commands thrust and torques: the attitude controller is bypassed."""
+        return isinstance(self._offboard, ThrustTorque)
 
     # --- mode switching -------------------------------------------------------------------------
     def _switch(self, mode: FlightMode) -> None:
@@ -273,6 +280,7 @@ class Commander:
             step = self.mission.update(t, s, dt)
             if step == "land":
                 self._enter(FlightMode.LAND, t, est)
+                self._land_xy = self.mission.target_xy  # the land item's position, not where its radius began
                 return self._demand(t, est, dt)
             if step == "rtl":
                 self._enter(FlightMode.RTL, t, est)
@@ -293,6 +301,7 @@ class Commander:
             self._hold = (hx, hy, z, yaw)
         elif self._rtl_phase == "return" and math.hypot(s.x - hx, s.y - hy) < self.params["NAV_ACC_RAD"]:
             self._enter(FlightMode.LAND, t, est)
+            self._land_xy = self.home_xy  # descend over home, not where the acceptance radius began
             return self._demand(t, est, 0.0)
         x, y, z, yaw = self._hold
         return Demand("cascade", CascadeTarget("position", x, y, z, yaw))

@@ -1,6 +1,16 @@
 """COMMAND_LONG and COMMAND_INT (compat facts §7): one handler per command, each answered with
 COMMAND_ACK and the right MAV_RESULT; commands quadpath does not implement get UNSUPPORTED.
-NaN parameters mean "default"."""
+
+As PX4: a command runs only if it names this system and this component (or component 0); a command
+for anyone else is not answered at all (REQUEST_AUTOPILOT_CAPABILITIES and REQUEST_PROTOCOL_VERSION
+are also taken from system 0).  NaN parameters mean "default"; an infinite parameter, a COMMAND_LONG
+carrying COMMAND_INT's INT32_MAX "unset" marker, or a position or altitude nobody could mean is
+DENIED (DESIGN §9), with a STATUSTEXT where a pilot should know why.
+
+REQUEST_PROTOCOL_VERSION (and REQUEST_MESSAGE for message 300) answer UNSUPPORTED: pymavlink's
+common dialect has no PROTOCOL_VERSION message to send, and quadpath speaks MAVLink 2 only anyway
+(the MAVLINK2 capability bit of AUTOPILOT_VERSION says so).
+"""
 
 from __future__ import annotations
 
@@ -8,6 +18,7 @@ import logging
 import math
 from typing import NamedTuple
 
+from autopilot.commander import FORCE_MAGIC
 from wire.frames import flip
 from wire.mavlink import CMD_LOCKSTEP_CLIENT, mavlink
 from wire.px4 import FlightMode, mode_from_parts
@@ -17,7 +28,21 @@ M = mavlink
 
 ACCEPTED, DENIED, UNSUPPORTED, FAILED = (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED,
                                           M.MAV_RESULT_UNSUPPORTED, M.MAV_RESULT_FAILED)
+TEMPORARILY_REJECTED = M.MAV_RESULT_TEMPORARILY_REJECTED
 INT32_MAX = 2**31 - 1
+INT32_MAX_IN_FLOAT = float(2**31)  # INT32_MAX as a float32 param rounds to 2^31 (as C's comparison does)
+PROGRESS_UNKNOWN = 255  # COMMAND_ACK.progress when the result is final
+
+#: Beyond these a target is garbage or a typo, not a place to fly to (DESIGN §9: absurd values).
+MAX_HEIGHT_M = 1000.0  # above home
+MAX_RANGE_M = 50_000.0  # horizontal distance from home
+
+#: Commands PX4 also takes when addressed to system 0 (MR).
+BROADCAST_OK = (M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_REQUEST_PROTOCOL_VERSION)
+
+LOCAL_FRAMES = (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED)
+GLOBAL_AMSL_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
+GLOBAL_RELATIVE_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 
 
 class Command(NamedTuple):
@@ -41,7 +66,7 @@ def from_message(msg, link) -> Command:
     if msg.get_type() == "COMMAND_INT":
         x = float("nan") if msg.x == INT32_MAX else msg.x
         y = float("nan") if msg.y == INT32_MAX else msg.y
-        scale = 1e-7 if msg.frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED) else 1e-4
+        scale = 1e-4 if msg.frame in LOCAL_FRAMES else 1e-7  # local: m × 1e4, global: degE7
         params = (msg.param1, msg.param2, msg.param3, msg.param4, x * scale, y * scale, msg.z)
         return Command(msg.command, params, msg.frame, link, (msg.get_srcSystem(), msg.get_srcComponent()))
     params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
@@ -68,60 +93,101 @@ class CommandHandler:
             M.MAV_CMD_MISSION_START: self.mission_start,
             CMD_LOCKSTEP_CLIENT: self.lockstep_client,
         }
-        self.unsupported = 0
+        self.unsupported = 0  # counters (DESIGN §9)
+        self.refused = 0
+        self.ignored = 0  # addressed to someone else
+
+    def for_us(self, msg) -> bool:
+        fc = self.fc
+        system_ok = msg.target_system == fc.system_id or (msg.target_system == 0 and msg.command in BROADCAST_OK)
+        return system_ok and msg.target_component in (0, fc.component_id)
 
     def handle(self, msg, link) -> None:
-        fc = self.fc
-        if msg.target_system != fc.system_id or msg.target_component not in (0, fc.component_id):
+        if not self.for_us(msg):
+            self.ignored += 1
             return  # not for us: PX4 does not answer either
         cmd = from_message(msg, link)
-        if msg.get_type() == "COMMAND_LONG" and msg.param5 == INT32_MAX and msg.param6 == INT32_MAX:
-            result = DENIED  # PX4: COMMAND_LONG carrying COMMAND_INT's "unset" marker
+        unset_marker = msg.get_type() == "COMMAND_LONG" and msg.param5 == msg.param6 == INT32_MAX_IN_FLOAT
+        if unset_marker:
+            self._answer(cmd, DENIED)  # PX4: COMMAND_LONG carrying COMMAND_INT's "unset" marker
         else:
-            handler = self.handlers.get(cmd.command)
-            if handler is None:
-                self.unsupported += 1
-                result = UNSUPPORTED
-            else:
-                try:
-                    result = handler(cmd)
-                except Exception:  # a handler bug must not stop the control loop
-                    log.exception("command %d failed", cmd.command)
-                    result = FAILED
-        link.endpoint.send(M.MAVLink_command_ack_message(cmd.command, result, 255, 0, *cmd.sender))
-        fc.after_command(cmd, result)
+            self._answer(cmd, self._result(cmd))
+
+    def handle_set_mode(self, msg, link) -> None:
+        """SET_MODE, as PX4 takes it: a DO_SET_MODE (base mode, main mode, sub mode) in another
+        envelope, answered with that command's COMMAND_ACK."""
+        if msg.target_system != self.fc.system_id:
+            self.ignored += 1
+            return
+        main, sub = (msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF
+        nan = math.nan
+        cmd = Command(M.MAV_CMD_DO_SET_MODE, (float(msg.base_mode), float(main), float(sub), nan, nan, nan, nan),
+                      None, link, (msg.get_srcSystem(), msg.get_srcComponent()))
+        self._answer(cmd, self._result(cmd))
+
+    def _answer(self, cmd: Command, result: int) -> None:
+        if result not in (ACCEPTED, M.MAV_RESULT_IN_PROGRESS):
+            self.refused += 1
+        cmd.link.endpoint.send(M.MAVLink_command_ack_message(cmd.command, result, PROGRESS_UNKNOWN, 0, *cmd.sender))
+        self.fc.after_command(cmd, result)
+
+    def _result(self, cmd: Command) -> int:
+        handler = self.handlers.get(cmd.command)
+        if handler is None:
+            self.unsupported += 1
+            return UNSUPPORTED
+        if any(math.isinf(v) for v in cmd.params):
+            self.fc.notify(M.MAV_SEVERITY_WARNING, f"Command {cmd.command} denied: infinite parameter")
+            return DENIED
+        try:
+            return handler(cmd)
+        except Exception:  # a handler bug must not stop the control loop
+            log.exception("command %d failed", cmd.command)
+            return FAILED
+
+    def _deny(self, text: str) -> int:
+        self.fc.notify(M.MAV_SEVERITY_WARNING, text)
+        return DENIED
 
     # --- flight ---------------------------------------------------------------------------------
     def arm_disarm(self, c: Command) -> int:
         fc = self.fc
-        force = c.given(2) and int(c.p(2)) == 21196
-        if not c.given(1):
-            return DENIED
-        if c.p(1) >= 0.5:
+        force = c.given(2) and int(c.p(2)) == FORCE_MAGIC
+        if c.p(1) == 1.0:
             return fc.commander.arm(fc.t, fc.estimate, force)
-        return fc.commander.disarm(fc.t, force)
+        if c.p(1) == 0.0:
+            return fc.commander.disarm(fc.t, force)
+        return self._deny("Arming: param1 must be 1 (arm) or 0 (disarm)")
 
     def takeoff(self, c: Command) -> int:
         fc = self.fc
-        altitude = c.p(7) - fc.home.alt_m if c.given(7) else None  # param7 is AMSL
+        altitude = None  # MIS_TAKEOFF_ALT
+        if c.given(7):
+            relative = c.frame in GLOBAL_RELATIVE_FRAMES
+            altitude = c.p(7) if relative else c.p(7) - fc.home.alt_m  # COMMAND_LONG: AMSL, as PX4
+            if not 0.0 < altitude <= MAX_HEIGHT_M:
+                return self._deny(f"Takeoff denied: altitude {altitude:.1f} m above home")
         yaw = -math.radians(c.p(4)) if c.given(4) else None
         return fc.commander.takeoff(fc.t, fc.estimate, altitude, yaw)
 
     def land(self, c: Command) -> int:
-        return self.fc.commander.land(self.fc.t, self.fc.estimate)
+        fc = self.fc
+        if not fc.commander.armed:
+            return self._deny("Land denied: disarmed")
+        return fc.commander.land(fc.t, fc.estimate)
 
     def return_to_launch(self, c: Command) -> int:
         fc = self.fc
         if not fc.commander.armed or fc.commander.landed:
-            return DENIED
+            return self._deny("RTL denied: not flying")
         return fc.commander.set_mode(FlightMode.RTL, fc.t, fc.estimate)
 
     def set_mode(self, c: Command) -> int:
         fc = self.fc
         if not c.given(1) or not (int(c.p(1)) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
-            return DENIED
+            return self._deny("Mode change denied: base mode without CUSTOM_MODE_ENABLED")
         if not c.given(2):
-            return DENIED
+            return self._deny("Mode change denied: no main mode")
         main, sub = int(c.p(2)), (int(c.p(3)) if c.given(3) else 0)
         mode = mode_from_parts(main, sub)
         if mode is None:
@@ -130,17 +196,37 @@ class CommandHandler:
         return fc.commander.set_mode(mode, fc.t, fc.estimate)
 
     def reposition(self, c: Command) -> int:
+        """DO_REPOSITION: hold at a new place.  COMMAND_LONG and the GLOBAL frames: p5/p6 lat/lon,
+        p7 altitude AMSL (relative to home in GLOBAL_RELATIVE_ALT); LOCAL_NED: x, y, z in m (NED)."""
         fc = self.fc
+        frame = c.frame
+        if frame is not None and frame not in GLOBAL_AMSL_FRAMES + GLOBAL_RELATIVE_FRAMES + (M.MAV_FRAME_LOCAL_NED,):
+            return UNSUPPORTED
+        change_mode = c.given(2) and int(c.p(2)) & M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+        if not change_mode and fc.commander.mode != FlightMode.LOITER:
+            return self._deny("Reposition denied: not in Hold (set CHANGE_MODE)")
         x = y = z = None
         if c.given(5) and c.given(6):
-            if c.frame in (M.MAV_FRAME_LOCAL_NED,):
+            if frame == M.MAV_FRAME_LOCAL_NED:
                 north, east = c.p(5), c.p(6)
             else:
+                if not (-90.0 <= c.p(5) <= 90.0 and -180.0 <= c.p(6) <= 180.0):
+                    return self._deny("Reposition denied: latitude/longitude out of range")
                 north, east, _ = fc.home.to_local(c.p(5), c.p(6), fc.home.alt_m)
+            if math.hypot(north, east) > MAX_RANGE_M:
+                return self._deny("Reposition denied: too far from home")
             x, y, _ = flip(north, east, 0.0)
+        elif c.given(5) or c.given(6):
+            return self._deny("Reposition denied: latitude without longitude")
         if c.given(7):
-            rel = c.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-            z = c.p(7) if rel else c.p(7) - fc.home.alt_m
+            if frame == M.MAV_FRAME_LOCAL_NED:
+                z = -c.p(7)  # NED down -> height
+            elif frame in GLOBAL_RELATIVE_FRAMES:
+                z = c.p(7)
+            else:
+                z = c.p(7) - fc.home.alt_m
+            if not 0.0 <= z <= MAX_HEIGHT_M:
+                return self._deny(f"Reposition denied: altitude {z:.1f} m above home")
         yaw = -math.radians(c.p(4)) if c.given(4) else None
         return fc.commander.reposition(fc.t, fc.estimate, x, y, z, yaw)
 
@@ -152,7 +238,8 @@ class CommandHandler:
 
     # --- messages -------------------------------------------------------------------------------
     def set_message_interval(self, c: Command) -> int:
-        if not (c.given(1) and c.given(2)):
+        """p1 message id, p2 interval µs: -1 stops, 0 restores the link's default (compat facts §7)."""
+        if not (c.given(1) and c.given(2)) or c.p(2) < -1:
             return DENIED
         msg_id = int(c.p(1))
         if msg_id not in self.fc.telemetry.builders:
@@ -164,8 +251,9 @@ class CommandHandler:
         if not c.given(1):
             return DENIED
         msg_id = int(c.p(1))
+        # MESSAGE_INTERVAL: 0 = not available here, -1 = available but not streaming
         interval = c.link.interval_us(msg_id) if msg_id in self.fc.telemetry.builders else 0
-        c.link.endpoint.send(M.MAVLink_message_interval_message(msg_id, interval))
+        self.fc.after_ack(c.link, M.MAVLink_message_interval_message(msg_id, interval))
         return ACCEPTED
 
     def request_message(self, c: Command) -> int:
@@ -177,10 +265,12 @@ class CommandHandler:
         return self._emit(c, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
 
     def _emit(self, c: Command, msg_id: int) -> int:
-        """Answer now (after the ACK, as PX4 does)."""
+        """Answer after the ACK, as PX4 does; TEMPORARILY_REJECTED while there is nothing true to say."""
+        if msg_id not in self.fc.telemetry.builders:
+            return UNSUPPORTED
         msg = self.fc.telemetry.build(msg_id)
         if msg is None:
-            return UNSUPPORTED if msg_id not in self.fc.telemetry.builders else M.MAV_RESULT_TEMPORARILY_REJECTED
+            return TEMPORARILY_REJECTED
         self.fc.after_ack(c.link, msg)
         return ACCEPTED
 

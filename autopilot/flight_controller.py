@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import logging
-import select
 import time
 
 from airframes import Airframe
@@ -33,8 +32,7 @@ from autopilot.setpoints import SetpointRejected, decode_actuator_target, decode
 from autopilot.telemetry import Telemetry, heartbeat
 from wire.bus import autopilot_status_key
 from wire.geodesy import Home
-from wire.mavlink import CMD_LOCKSTEP_CLIENT, UdpEndpoint, mavlink
-from wire.px4 import decode_custom_mode
+from wire.mavlink import CMD_LOCKSTEP_CLIENT, SocketWaiter, UdpEndpoint, mavlink
 
 log = logging.getLogger(__name__)
 M = mavlink
@@ -50,7 +48,7 @@ STALLED_HEARTBEAT_S = 1.0  # wall seconds without a tick before heartbeats go ou
 class FlightController:
     def __init__(self, airframe: Airframe, params: ParamStore, home: Home, hil: UdpEndpoint, links: list[Link],
                  system_id: int = 1, lockstep_wait_s: float = 0.0, lockstep_timeout_s: float = 2.0,
-                 ground_truth_hz: float = 10.0, session=None, vehicle: str = "quad"):
+                 ground_truth_hz: float = 10.0, session=None, vehicle: str = "quad", spin_s: float = 0.0):
         self.airframe = airframe
         self.params = params
         self.home = home
@@ -61,6 +59,7 @@ class FlightController:
         self.lockstep_wait_s = lockstep_wait_s
         self.lockstep_timeout_s = lockstep_timeout_s
         self.ground_truth_hz = ground_truth_hz
+        self.waiter = SocketWaiter(spin_s)  # the next HIL or lockstep message: poll before sleeping
         self.estimator = GroundTruthEstimator(airframe.gravity)
         self.estimate = None
         self.commander = Commander(params, self.notify)
@@ -176,7 +175,7 @@ class FlightController:
                 self.notify(M.MAV_SEVERITY_CRITICAL, "Offboard client stopped answering")
                 self.unregister_lockstep_client("no answer")
                 return
-            if select.select([sock], [], [], remaining)[0]:
+            if self.waiter.wait([sock], remaining):
                 for msg, addr in link.endpoint.receive_with_sender():
                     self._route(link, msg, addr)
 
@@ -202,19 +201,18 @@ class FlightController:
                 if self._for_us(msg):
                     self.commander.offboard_setpoint(decode_actuator_target(msg, self.airframe), self.t)
             elif kind.startswith("PARAM_"):
-                for reply in self.param_protocol.handle(msg) or []:
-                    for out in self.links:  # PARAM_VALUE is broadcast to every link
-                        out.endpoint.send(reply)
+                replies = self.param_protocol.handle(msg)
+                if replies is not None:
+                    for out in self.links:  # a changed value is told to every link
+                        out.endpoint.send_all(replies.to_all)
+                    link.endpoint.send_all(replies.to_sender)
             elif kind.startswith("MISSION_"):
                 self.mission_transfer.handle(link, msg)
             elif kind == "TIMESYNC":
-                if msg.tc1 == 0:
+                if msg.tc1 == 0 and self.time_us > 0:  # a request; our clock (simulated ns) once it runs
                     link.endpoint.send(M.MAVLink_timesync_message(self.time_us * 1000, msg.ts1))
             elif kind == "SET_MODE":
-                if msg.target_system == self.system_id:
-                    mode = decode_custom_mode(msg.custom_mode)
-                    if mode is not None:
-                        self.commander.set_mode(mode, self.t, self.estimate)
+                self.commands.handle_set_mode(msg, link)
         except SetpointRejected as why:
             self._rejected_setpoints += 1
             self.notify_once(f"setpoint:{why}", M.MAV_SEVERITY_WARNING, f"Setpoint refused: {why}")
@@ -337,7 +335,7 @@ class FlightController:
         by_sock = {link.endpoint.sock: link for link in self.links}
         while not self.stop:
             timeout = 0.0 if self._ready_for_tick() else 0.1
-            readable = select.select(socks, [], [], timeout)[0]
+            readable = self.waiter.wait(socks, timeout)
             for sock in readable:
                 if sock is self.hil.sock:
                     for msg in self.hil.receive():

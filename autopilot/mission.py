@@ -1,9 +1,10 @@
 """The mission: items as uploaded (MISSION_ITEM_INT), and flying them in AUTO.MISSION.
 
 Supported items: NAV_WAYPOINT, NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH, in frames GLOBAL_INT,
-GLOBAL_RELATIVE_ALT_INT (and their non-INT twins) and LOCAL_NED.  A waypoint is reached inside its
-acceptance radius (param2, else NAV_ACC_RAD), then held for param1 seconds.  The vehicle faces the
-next waypoint while it flies there, as PX4's default MIS_YAWMODE does.
+GLOBAL_RELATIVE_ALT_INT (and their non-INT twins) and LOCAL_NED (x, y in m × 1e4, z down, as
+MISSION_ITEM_INT encodes it).  A waypoint is reached inside its acceptance radius (param2, else
+NAV_ACC_RAD), then held for param1 seconds; lat/lon 0/0 leaves the position free (where the vehicle
+is).  The vehicle faces the next waypoint while it flies there, as PX4's default MIS_YAWMODE does.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
 RELATIVE_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 MISSION_FRAMES = GLOBAL_FRAMES + RELATIVE_FRAMES + (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_MISSION)
 FACE_DISTANCE = 1.0  # m: closer than this, keep the heading instead of turning toward the target
+MAX_ABS_ALTITUDE_M = 10_000.0  # beyond this an item's altitude is garbage (DESIGN §9), AMSL or relative
+MAX_WAYPOINT_PARAM = 3600.0  # s of hold, m of acceptance radius: more is garbage too
 
 
 @dataclass(frozen=True)
@@ -58,15 +61,30 @@ class MissionItem:
                                                   self.param2, self.param3, self.param4, self.x, self.y, self.z,
                                                   self.mission_type)
 
+    def to_float_message(self, target_system: int, target_component: int):
+        """The same item as MISSION_ITEM (float x/y), for a ground station that asked with MISSION_REQUEST."""
+        scale = 1e-4 if self.frame == M.MAV_FRAME_LOCAL_NED else 1e-7
+        return M.MAVLink_mission_item_message(target_system, target_component, self.seq, self.frame, self.command,
+                                              self.current, self.autocontinue, self.param1, self.param2,
+                                              self.param3, self.param4, self.x * scale, self.y * scale, self.z,
+                                              self.mission_type)
+
     def check(self) -> str | None:
         """Why the autopilot cannot fly this item, or None."""
         if self.command not in NAV_COMMANDS:
             return f"item {self.seq}: command {self.command} unsupported"
-        if self.frame not in MISSION_FRAMES:
+        if self.frame not in MISSION_FRAMES or (self.frame == M.MAV_FRAME_MISSION
+                                                and self.command != M.MAV_CMD_NAV_RETURN_TO_LAUNCH):
             return f"item {self.seq}: frame {self.frame} unsupported"
         if self.command != M.MAV_CMD_NAV_RETURN_TO_LAUNCH and self.frame != M.MAV_FRAME_MISSION:
-            if not all(math.isfinite(v) for v in (self.z,)):
-                return f"item {self.seq}: altitude not finite"
+            if not math.isfinite(self.z) or abs(self.z) > MAX_ABS_ALTITUDE_M:
+                return f"item {self.seq}: altitude {self.z} out of range"
+            if self.frame != M.MAV_FRAME_LOCAL_NED and not (abs(self.x) <= 90e7 and abs(self.y) <= 180e7):
+                return f"item {self.seq}: latitude/longitude out of range"
+        if self.command == M.MAV_CMD_NAV_WAYPOINT:
+            for name, value in (("hold time", self.param1), ("acceptance radius", self.param2)):
+                if not math.isnan(value) and not 0.0 <= value <= MAX_WAYPOINT_PARAM:  # NaN: default
+                    return f"item {self.seq}: {name} {value} out of range"
         return None
 
     def local_target(self, home: Home) -> tuple[float | None, float | None, float | None]:
@@ -83,7 +101,12 @@ class MissionItem:
 
 
 class MissionRunner:
-    """Flies the stored items; ``update`` returns a cascade target or "land" / "rtl" / "done"."""
+    """Flies the stored items; ``update`` returns a cascade target or "land" / "rtl" / "done".
+
+    NAV_TAKEOFF climbs where the vehicle stands, on a ramp at MPC_TKO_SPEED (as AUTO.TAKEOFF);
+    NAV_WAYPOINT flies to the point (the cascade limits the speed to MPC_XY_VEL_MAX); NAV_LAND first
+    flies to the item's position at the current altitude, then hands over to AUTO.LAND;
+    NAV_RETURN_TO_LAUNCH hands over to AUTO.RTL.  Each item is reported with MISSION_ITEM_REACHED."""
 
     def __init__(self, params, home: Home, reached: Callable[[int], None]):
         self.params = params
@@ -92,18 +115,29 @@ class MissionRunner:
         self.current_seq = 0
         self.reached = reached  # MISSION_ITEM_REACHED
         self._target: list[float] = [0.0, 0.0, 0.0, 0.0]
+        self._ramp_z = 0.0
         self._hold_until: float | None = None
 
     @property
     def has_items(self) -> bool:
         return bool(self.items)
 
+    @property
+    def finished(self) -> bool:
+        return bool(self.items) and self.current_seq >= len(self.items)
+
+    @property
+    def target_xy(self) -> tuple[float, float]:
+        """Where the current (or just completed) item steers, paper world frame."""
+        return self._target[0], self._target[1]
+
     def replace(self, items: list[MissionItem]) -> None:
         self.items = list(items)
         self.current_seq = 0
 
     def start(self, t: float, s) -> None:
-        self.current_seq = min(self.current_seq, max(len(self.items) - 1, 0))
+        if self.current_seq >= len(self.items):  # a finished mission starts over
+            self.current_seq = 0
         self._target = [s.x, s.y, s.z, s.psi]
         self._hold_until = None
         self._load(s)
@@ -119,6 +153,9 @@ class MissionRunner:
         tgt = self._target
         if item.command == M.MAV_CMD_NAV_TAKEOFF:
             x, y = s.x, s.y  # PX4 climbs where it stands
+            self._ramp_z = s.z
+        elif item.command == M.MAV_CMD_NAV_LAND:
+            z = None  # approach at the current altitude; AUTO.LAND finds the ground
         tgt[0] = tgt[0] if x is None else x
         tgt[1] = tgt[1] if y is None else y
         tgt[2] = tgt[2] if z is None else z
@@ -127,26 +164,39 @@ class MissionRunner:
         elif math.hypot(tgt[0] - s.x, tgt[1] - s.y) > FACE_DISTANCE:
             tgt[3] = math.atan2(tgt[1] - s.y, tgt[0] - s.x)
 
+    def _advance(self, s, load_next: bool = True) -> None:
+        """Report the current item reached and move on (a hand-over to LAND / RTL loads nothing:
+        the target stays where that item steered, and ``start`` loads the next one on a restart)."""
+        self.reached(self.current_seq)
+        self.current_seq += 1
+        self._hold_until = None
+        if load_next:
+            self._load(s)
+
     def update(self, t: float, s, dt: float):
         if self.current_seq >= len(self.items):
             return "done"
         item = self.items[self.current_seq]
-        if item.command == M.MAV_CMD_NAV_LAND:
-            return "land"
-        if item.command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            return "rtl"
         x, y, z, yaw = self._target
-        radius = item.param2 if (item.command == M.MAV_CMD_NAV_WAYPOINT and item.param2 > 0) else self.params["NAV_ACC_RAD"]
-        close = math.dist((s.x, s.y, s.z), (x, y, z)) < radius
-        if close and self._hold_until is None:
-            hold = item.param1 if item.command == M.MAV_CMD_NAV_WAYPOINT and item.param1 > 0 else 0.0
-            self._hold_until = t + hold
+        if item.command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            self._advance(s, load_next=False)
+            return "rtl"
+        if item.command == M.MAV_CMD_NAV_LAND:
+            if math.hypot(s.x - x, s.y - y) < self.params["NAV_ACC_RAD"]:
+                self._advance(s, load_next=False)
+                return "land"
+            return CascadeTarget("position", x, y, z, yaw)
+        waypoint = item.command == M.MAV_CMD_NAV_WAYPOINT
+        radius = item.param2 if waypoint and item.param2 > 0 else self.params["NAV_ACC_RAD"]
+        if math.dist((s.x, s.y, s.z), (x, y, z)) < radius and self._hold_until is None:
+            self._hold_until = t + (item.param1 if waypoint and item.param1 > 0 else 0.0)
         if self._hold_until is not None and t >= self._hold_until:
-            self.reached(self.current_seq)
-            self.current_seq += 1
-            self._hold_until = None
+            self._advance(s)  # the next item steers from the next tick on
             if self.current_seq >= len(self.items):
                 return "done"
-            self._load(s)
             x, y, z, yaw = self._target
+            return CascadeTarget("position", x, y, z, yaw)
+        if item.command == M.MAV_CMD_NAV_TAKEOFF:
+            self._ramp_z = min(self._ramp_z + self.params["MPC_TKO_SPEED"] * dt, z)
+            z = self._ramp_z
         return CascadeTarget("position", x, y, z, yaw)

@@ -5,13 +5,15 @@ Download: GCS MISSION_REQUEST_LIST -> we MISSION_COUNT -> GCS MISSION_REQUEST_IN
 Clear:    GCS MISSION_CLEAR_ALL -> we MISSION_ACK
 An empty mission answers MISSION_COUNT 0.  Only plain missions (mission_type 0) are stored; fences and
 rally points are refused with MAV_MISSION_UNSUPPORTED.  A stalled upload re-requests its item on wall
-time (the GCS is a real-time peer) and gives up after a few tries.
+time (the GCS is a real-time peer) and gives up after a few tries.  The deprecated float variants
+(MISSION_ITEM, MISSION_REQUEST) are understood too: a MISSION_REQUEST is answered with MISSION_ITEM.
 """
 
 from __future__ import annotations
 
 import logging
 import time
+from dataclasses import dataclass, field
 
 from autopilot.mission import MissionItem
 from wire.mavlink import mavlink
@@ -19,18 +21,36 @@ from wire.mavlink import mavlink
 log = logging.getLogger(__name__)
 M = mavlink
 
-RETRY_S = 0.3
+RETRY_S = 0.3  # wall s before an upload item is asked for again
 MAX_RETRIES = 5
+MAX_ITEMS = 1000  # more is refused with MAV_MISSION_NO_SPACE
+
+
+@dataclass
+class Upload:
+    """One upload in progress: who sends it, over which link, and what has arrived."""
+
+    link: object
+    sender: tuple[int, int]
+    count: int
+    items: list[MissionItem] = field(default_factory=list)
+    requested_wall: float = 0.0
+    tries: int = 0
 
 
 class MissionTransfer:
     def __init__(self, fc):
         self.fc = fc
-        self._upload: dict | None = None  # link, partner ids, count, items, last request time, tries
+        self._upload: Upload | None = None
+
+    def _for_us(self, msg) -> bool:
+        fc = self.fc
+        return (getattr(msg, "target_system", fc.system_id) in (0, fc.system_id)
+                and getattr(msg, "target_component", fc.component_id) in (0, fc.component_id))
 
     def handle(self, link, msg) -> None:
         kind = msg.get_type()
-        if getattr(msg, "target_system", self.fc.system_id) not in (0, self.fc.system_id):
+        if not self._for_us(msg):
             return
         sender = (msg.get_srcSystem(), msg.get_srcComponent())
         mission_type = getattr(msg, "mission_type", 0)
@@ -46,7 +66,9 @@ class MissionTransfer:
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             items = self.fc.mission.items
             if 0 <= msg.seq < len(items):
-                link.endpoint.send(items[msg.seq].to_message(*sender))
+                item = items[msg.seq]
+                link.endpoint.send(item.to_message(*sender) if kind == "MISSION_REQUEST_INT"
+                                   else item.to_float_message(*sender))
             else:
                 self._ack(link, sender, M.MAV_MISSION_INVALID_SEQUENCE)
         elif kind == "MISSION_CLEAR_ALL":
@@ -62,27 +84,26 @@ class MissionTransfer:
     # --- upload ---------------------------------------------------------------------------------
     def _start_upload(self, link, sender, count: int) -> None:
         if count == 0:
+            self._upload = None
             self.fc.mission.replace([])
             self._ack(link, sender, M.MAV_MISSION_ACCEPTED)
             return
-        if count > 1000:
+        if count > MAX_ITEMS:
             self._ack(link, sender, M.MAV_MISSION_NO_SPACE)
             return
-        self._upload = {"link": link, "sender": sender, "count": count, "items": [], "sent": 0.0, "tries": 0}
+        self._upload = Upload(link, sender, count)
         self._request_next()
 
     def _request_next(self) -> None:
         up = self._upload
-        seq = len(up["items"])
-        up["link"].endpoint.send(M.MAVLink_mission_request_int_message(*up["sender"], seq, 0))
-        up["sent"] = time.perf_counter()
+        up.link.endpoint.send(M.MAVLink_mission_request_int_message(*up.sender, len(up.items), 0))
+        up.requested_wall = time.perf_counter()
 
     def _receive_item(self, link, sender, msg) -> None:
         up = self._upload
-        if up is None or link is not up["link"] or sender != up["sender"]:
+        if up is None or link is not up.link or sender != up.sender:
             return
-        expected = len(up["items"])
-        if msg.seq != expected:
+        if msg.seq != len(up.items):
             self._request_next()  # out of order: ask again for the one we need
             return
         item = MissionItem.from_message(msg)
@@ -92,12 +113,12 @@ class MissionTransfer:
             self._ack(link, sender, M.MAV_MISSION_UNSUPPORTED if "unsupported" in problem else M.MAV_MISSION_ERROR)
             self._upload = None
             return
-        up["items"].append(item)
-        up["tries"] = 0
-        if len(up["items"]) < up["count"]:
+        up.items.append(item)
+        up.tries = 0
+        if len(up.items) < up.count:
             self._request_next()
             return
-        self.fc.mission.replace(up["items"])
+        self.fc.mission.replace(up.items)
         self._upload = None
         self._ack(link, sender, M.MAV_MISSION_ACCEPTED)
         self.fc.notify(M.MAV_SEVERITY_INFO, f"Mission accepted: {len(self.fc.mission.items)} items")
@@ -105,12 +126,12 @@ class MissionTransfer:
     def poll(self) -> None:
         """Re-request a stalled upload item; give up after MAX_RETRIES."""
         up = self._upload
-        if up is None or time.perf_counter() - up["sent"] < RETRY_S:
+        if up is None or time.perf_counter() - up.requested_wall < RETRY_S:
             return
-        up["tries"] += 1
-        if up["tries"] > MAX_RETRIES:
+        up.tries += 1
+        if up.tries > MAX_RETRIES:
             log.warning("mission upload timed out")
-            self._ack(up["link"], up["sender"], M.MAV_MISSION_OPERATION_CANCELLED)
+            self._ack(up.link, up.sender, M.MAV_MISSION_OPERATION_CANCELLED)
             self._upload = None
             return
         self._request_next()

@@ -11,9 +11,10 @@ from __future__ import annotations
 import logging
 import math
 import struct
+import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, NamedTuple
 
 try:
     import tomllib
@@ -28,6 +29,10 @@ GAINS_FILE = Path(__file__).with_name("gains.toml")
 
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 INT32 = mavlink.MAV_PARAM_TYPE_INT32
+DOES_NOT_EXIST = mavlink.MAV_PARAM_ERROR_DOES_NOT_EXIST
+READ_ONLY = mavlink.MAV_PARAM_ERROR_READ_ONLY
+VALUE_OUT_OF_RANGE = mavlink.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
+LIST_MIN_INTERVAL_S = 0.2  # wall s: a full list per requester at most this often (a flood must not amplify)
 
 
 @dataclass(frozen=True)
@@ -106,11 +111,15 @@ class ParamStore:
     def __init__(self, specs: list[ParamSpec]):
         self.specs = {s.name: s for s in specs}
         self.order = [s.name for s in specs]
+        self._index = {name: i for i, name in enumerate(self.order)}
         self.values = {s.name: s.default for s in specs}
         self._listeners: list[Callable[[str, float], None]] = []
 
     def __getitem__(self, name: str) -> float:
         return self.values[name]
+
+    def index(self, name: str) -> int:
+        return self._index[name]
 
     def on_change(self, listener: Callable[[str, float], None]) -> None:
         self._listeners.append(listener)
@@ -141,11 +150,23 @@ def encode_value(spec: ParamSpec, value: float) -> float:
     return float(value)
 
 
+#: byte-wise integer types: the integer's bytes sit at the start of the float's four (little-endian)
+BYTEWISE_FORMATS = {
+    INT32: "<i", mavlink.MAV_PARAM_TYPE_UINT32: "<I", mavlink.MAV_PARAM_TYPE_INT16: "<h",
+    mavlink.MAV_PARAM_TYPE_UINT16: "<H", mavlink.MAV_PARAM_TYPE_INT8: "<b", mavlink.MAV_PARAM_TYPE_UINT8: "<B",
+}
+
+
 def decode_value(kind: int, wire_value: float) -> float:
-    if kind in (INT32, mavlink.MAV_PARAM_TYPE_UINT32, mavlink.MAV_PARAM_TYPE_INT16,
-                mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT8):
-        return float(struct.unpack("<i", struct.pack("<f", wire_value))[0])
-    return float(wire_value)
+    """The value a PARAM_SET means, read by the type the sender gave; NaN (refused) for the 64-bit
+    types, which cannot travel in a float."""
+    fmt = BYTEWISE_FORMATS.get(kind)
+    if fmt is not None:
+        raw = struct.pack("<f", wire_value)
+        return float(struct.unpack(fmt, raw[:struct.calcsize(fmt)])[0])
+    if kind == REAL32:
+        return float(wire_value)
+    return math.nan
 
 
 def param_id(raw) -> str:
@@ -154,42 +175,73 @@ def param_id(raw) -> str:
     return raw.split("\x00", 1)[0].strip()
 
 
+class ParamReplies(NamedTuple):
+    """What one parameter message is answered with: to the requesting link only (a read or the
+    list, as PX4 does), and to every link (the value after a set, so every ground station sees it)."""
+
+    to_sender: list
+    to_all: list
+
+
 class ParamProtocol:
-    """Answers PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET for one parameter store."""
+    """Answers PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET for one parameter store.
+
+    Every read and list item is answered with PARAM_VALUE, every set with PARAM_VALUE carrying the
+    value now in force, changed or not (compat facts §6).  What cannot be answered that way gets
+    PARAM_ERROR too: an unknown name or index, a refused write (read-only, out of range, not finite)."""
 
     def __init__(self, store: ParamStore, system_id: int, component_id: int, notify: Callable[[str], None]):
         self.store = store
         self.system_id = system_id
         self.component_id = component_id
         self.notify = notify
+        self._listed_at: dict[tuple[int, int], float] = {}  # requester -> wall time of its last list
+        self.refused = 0
 
     def value_message(self, name: str):
         spec = self.store.specs[name]
         return mavlink.MAVLink_param_value_message(
             name.encode(), encode_value(spec, self.store[name]), spec.kind, len(self.store.order),
-            self.store.order.index(name))
+            self.store.index(name))
 
-    def handle(self, msg) -> list | None:
-        """The PARAM_VALUE replies for one message, or None if it is not for us / not a param message."""
+    def handle(self, msg) -> ParamReplies | None:
+        """The replies to one message, or None if it is not for us / not a request."""
         kind = msg.get_type()
         if kind not in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
             return None
         if msg.target_system not in (0, self.system_id) or msg.target_component not in (0, self.component_id):
             return None
+        requester = (msg.get_srcSystem(), msg.get_srcComponent())
         if kind == "PARAM_REQUEST_LIST":
-            return [self.value_message(n) for n in self.store.order]
+            now = time.monotonic()
+            if now - self._listed_at.get(requester, -math.inf) < LIST_MIN_INTERVAL_S:
+                self.refused += 1
+                return ParamReplies([], [])
+            self._listed_at[requester] = now
+            return ParamReplies([self.value_message(n) for n in self.store.order], [])
         if kind == "PARAM_REQUEST_READ":
             if msg.param_index >= 0:
                 if msg.param_index >= len(self.store.order):
-                    return []
-                return [self.value_message(self.store.order[msg.param_index])]
+                    return ParamReplies([self._error(requester, "", msg.param_index, DOES_NOT_EXIST)], [])
+                return ParamReplies([self.value_message(self.store.order[msg.param_index])], [])
             name = param_id(msg.param_id)
-            return [self.value_message(name)] if name in self.store.specs else []
+            if name not in self.store.specs:
+                return ParamReplies([self._error(requester, name, -1, DOES_NOT_EXIST)], [])
+            return ParamReplies([self.value_message(name)], [])
         name = param_id(msg.param_id)
         if name not in self.store.specs:
-            self.notify(f"param set refused: unknown {name}")
-            return []
+            self.refused += 1
+            self.notify(f"Param set refused: unknown {name}")
+            return ParamReplies([self._error(requester, name, -1, DOES_NOT_EXIST)], [])
+        spec = self.store.specs[name]
         ok, reason = self.store.set(name, decode_value(msg.param_type, msg.param_value))
-        if not ok:
-            self.notify(f"param set refused: {reason}")
-        return [self.value_message(name)]  # the current value, changed or not
+        if ok:
+            return ParamReplies([], [self.value_message(name)])
+        self.refused += 1
+        self.notify(f"Param set refused: {reason}")
+        error = READ_ONLY if spec.read_only else VALUE_OUT_OF_RANGE
+        return ParamReplies([self._error(requester, name, self.store.index(name), error)],
+                            [self.value_message(name)])  # the value in force, then why
+
+    def _error(self, requester: tuple[int, int], name: str, index: int, error: int):
+        return mavlink.MAVLink_param_error_message(*requester, name.encode(), index, error)

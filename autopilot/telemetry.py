@@ -8,7 +8,7 @@ import math
 from autopilot.commander import Commander
 from wire.frames import euler_to_quaternion, flip, flip_euler
 from wire.mavlink import mavlink
-from wire.px4 import FlightMode, MainMode
+from wire.px4 import FlightMode
 
 M = mavlink
 
@@ -20,21 +20,37 @@ PREARM = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
 NAN4 = [float("nan")] * 4
 NAN_COVARIANCE = [float("nan")] + [0.0] * 20
 UINT16_MAX = 65535
+INT16_MAX = 32767  # BATTERY_STATUS.temperature: unknown
+MAVLINK_VERSION = 3  # HEARTBEAT.mavlink_version, as every MAVLink 1/2 sender
+
+
+def base_mode(commander: Commander) -> int:
+    """HEARTBEAT.base_mode as PX4 builds it from its control mode (compat facts §3).  PX4 SITL runs
+    with SYS_HITL 0, so HIL_ENABLED stays clear, as it does here."""
+    mode = commander.mode
+    base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    if commander.armed:
+        base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+    if mode == FlightMode.POSCTL:  # a manual mode: stick input, attitude control
+        base |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+    elif mode == FlightMode.OFFBOARD:  # not an auto mode; attitude control unless thrust/torque is direct
+        if not commander.offboard_direct_actuators:
+            base |= M.MAV_MODE_FLAG_STABILIZE_ENABLED
+    else:  # AUTO.*
+        base |= M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+    return base
+
+
+def system_status(commander: Commander) -> int:
+    """MAV_STATE as PX4: ACTIVE when armed (CRITICAL in a failsafe), STANDBY when disarmed."""
+    if commander.armed:
+        return M.MAV_STATE_CRITICAL if commander.failsafe else M.MAV_STATE_ACTIVE
+    return M.MAV_STATE_STANDBY
 
 
 def heartbeat(commander: Commander):
-    mode = commander.mode
-    base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_HIL_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
-    if mode.main == MainMode.POSCTL:
-        base |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
-    else:
-        base |= M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
-    if commander.armed:
-        base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-        status = M.MAV_STATE_CRITICAL if commander.failsafe else M.MAV_STATE_ACTIVE
-    else:
-        status = M.MAV_STATE_STANDBY
-    return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, int(mode.value), status, 3)
+    return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base_mode(commander),
+                                       int(commander.mode.value), system_status(commander), MAVLINK_VERSION)
 
 
 class Telemetry:
@@ -152,7 +168,7 @@ class Telemetry:
     def battery_status(self):
         b = self.fc.battery
         cells = [int(b.voltage / b.cells * 1000)] * b.cells + [UINT16_MAX] * (10 - b.cells)
-        return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767,
+        return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, INT16_MAX,
                                                 cells, int(b.current * 100), int(b.consumed_mah), -1,
                                                 int(b.remaining_percent))
 
@@ -189,10 +205,17 @@ class Telemetry:
                                                  min(max(last["u_z"] / 100.0, 0.0), 1.0))
 
     def mission_current(self):
-        mission = self.fc.mission
-        seq, total = mission.current_seq, len(mission.items)
-        state = M.MISSION_STATE_ACTIVE if self.fc.commander.mode == FlightMode.MISSION else (
-            M.MISSION_STATE_NO_MISSION if total == 0 else M.MISSION_STATE_NOT_STARTED)
+        mission, mode = self.fc.mission, self.fc.commander.mode
+        total = len(mission.items)
+        if total == 0:
+            state = M.MISSION_STATE_NO_MISSION
+        elif mission.finished:
+            state = M.MISSION_STATE_COMPLETE
+        elif mode == FlightMode.MISSION:
+            state = M.MISSION_STATE_ACTIVE
+        else:
+            state = M.MISSION_STATE_PAUSED if mission.current_seq > 0 else M.MISSION_STATE_NOT_STARTED
+        seq = min(mission.current_seq, max(total - 1, 0))
         return M.MAVLink_mission_current_message(seq, total, state, 0)
 
     def autopilot_version(self):

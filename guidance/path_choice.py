@@ -1,8 +1,11 @@
 """The paths the guidance can fly, by command-line name.
 
 * ``helix``: the survey's eq. (44), A = 3 m, for the requested laps (plus a run-out for the VTP).
-* ``mission``: the mission stored in the autopilot, downloaded over MAVLink, as a polyline through its
-  waypoints (take-off and landing items are left to the flight plan)."""
+* ``mission``: the mission stored in the autopilot, downloaded over MAVLink (MISSION_REQUEST_LIST ...),
+  as a polyline through its NAV_WAYPOINT items.  Take-off and landing are the flight plan's, so those
+  items only say where the path begins: above the NAV_TAKEOFF item's position (where the vehicle
+  stands if it gives none), at the first waypoint's altitude.  A mission is flown once: one "lap" is
+  the whole polyline."""
 
 from __future__ import annotations
 
@@ -20,6 +23,9 @@ M = mavlink
 
 PATHS = ("helix", "mission")
 RUN_OUT_RAD = 1.0  # path beyond the last lap, so the look-ahead always has somewhere to aim
+RUN_OUT_M = 2.0  # the same past a mission's last waypoint
+REQUEST_WAIT_S = 0.3  # wall s for an answer before a download request goes again
+SAME_POINT_M = 0.01
 
 
 def build_path(name: str, laps: float, link):
@@ -27,52 +33,76 @@ def build_path(name: str, laps: float, link):
     if name == "helix":
         return Helix(gamma_end=2.0 * math.pi * laps + RUN_OUT_RAD), 2.0 * math.pi
     if name == "mission":
-        waypoints = download_waypoints(link)
-        path = Polyline(waypoints, extension_m=2.0)
-        return path, path.gamma_end - 2.0
+        if laps > 1.0:
+            raise ValueError("a mission is flown once: --laps must be at most 1")
+        home = _home(link, timeout_s=10.0)
+        waypoints = mission_polyline(download_mission(link), home)
+        path = Polyline(waypoints, extension_m=RUN_OUT_M)
+        return path, path.gamma_end - RUN_OUT_M
     raise ValueError(f"unknown path {name!r} ({', '.join(PATHS)})")
 
 
-def download_waypoints(link, timeout_s: float = 10.0) -> list[tuple[float, float, float]]:
-    """MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_REQUEST_INT k -> MISSION_ITEM_INT, then ACK;
-    waypoints into the paper's world frame through the vehicle's home."""
-    home = _home(link, timeout_s)
+def download_mission(link, timeout_s: float = 10.0) -> list:
+    """The autopilot's mission items (MISSION_ITEM_INT), in order: MISSION_REQUEST_LIST ->
+    MISSION_COUNT, then MISSION_REQUEST_INT k -> MISSION_ITEM_INT k, each re-requested until it
+    comes; MISSION_ACK closes the transfer."""
     target = link.target
-    items = {}
+    items: dict[int, object] = {}
     count = None
     deadline = time.perf_counter() + timeout_s
     while count is None or len(items) < count:
         if time.perf_counter() > deadline:
             raise ValueError("mission download timed out")
         if count is None:
-            link.endpoint.send(M.MAVLink_mission_request_list_message(*target, 0))
+            link.endpoint.send(M.MAVLink_mission_request_list_message(*target, M.MAV_MISSION_TYPE_MISSION))
         else:
             seq = min(set(range(count)) - set(items))
-            link.endpoint.send(M.MAVLink_mission_request_int_message(*target, seq, 0))
-        end = time.perf_counter() + 0.3
-        while time.perf_counter() < end:
+            link.endpoint.send(M.MAVLink_mission_request_int_message(*target, seq, M.MAV_MISSION_TYPE_MISSION))
+        end = time.perf_counter() + REQUEST_WAIT_S
+        progress = False
+        while not progress and time.perf_counter() < end:
             for msg in link.poll(end - time.perf_counter(), keep=("MISSION_COUNT", "MISSION_ITEM_INT")):
                 if msg.get_type() == "MISSION_COUNT":
+                    progress = progress or count is None
                     count = msg.count
-                else:
+                elif count is not None and 0 <= msg.seq < count and msg.seq not in items:
                     items[msg.seq] = msg
-            if count is not None and (count == 0 or len(items) >= count):
-                break
-    link.endpoint.send(M.MAVLink_mission_ack_message(*target, M.MAV_MISSION_ACCEPTED, 0))
+                    progress = True
+    if count:
+        link.endpoint.send(M.MAVLink_mission_ack_message(*target, M.MAV_MISSION_ACCEPTED, M.MAV_MISSION_TYPE_MISSION))
+    log.info("mission downloaded: %d items", count)
+    return [items[seq] for seq in range(count)]
+
+
+def item_position(msg, home: Home) -> tuple[float | None, float | None, float]:
+    """A mission item's (north, east, down); north/east None where the item leaves them free."""
+    if msg.frame == M.MAV_FRAME_LOCAL_NED:
+        return msg.x * 1e-4, msg.y * 1e-4, msg.z
+    relative = msg.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+    n, e, d = home.to_local(msg.x * 1e-7, msg.y * 1e-7, msg.z + (home.alt_m if relative else 0.0))
+    return (None, None, d) if msg.x == 0 and msg.y == 0 else (n, e, d)
+
+
+def mission_polyline(items: list, home: Home) -> list[tuple[float, float, float]]:
+    """The path through the mission's waypoints, paper world frame, starting above its take-off point."""
     points = []
-    for seq in range(count):
-        msg = items[seq]
-        if msg.command != M.MAV_CMD_NAV_WAYPOINT:
-            continue
-        if msg.frame == M.MAV_FRAME_LOCAL_NED:
-            n, e, d = msg.x * 1e-4, msg.y * 1e-4, msg.z
-        else:
-            rel = msg.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-            n, e, d = home.to_local(msg.x * 1e-7, msg.y * 1e-7, msg.z + (home.alt_m if rel else 0.0))
-        points.append(flip(n, e, d))
+    takeoff_ne = (0.0, 0.0)  # home, where quadpath spawns a mission's vehicle
+    for msg in items:
+        if msg.command == M.MAV_CMD_NAV_TAKEOFF and not points:
+            n, e, _ = item_position(msg, home)
+            if n is not None:
+                takeoff_ne = (n, e)
+        elif msg.command == M.MAV_CMD_NAV_WAYPOINT:
+            n, e, d = item_position(msg, home)
+            if n is None:
+                raise ValueError(f"mission item {msg.seq}: a waypoint needs a position")
+            points.append(flip(n, e, d))
     if len(points) < 2:
         raise ValueError(f"the mission has {len(points)} waypoints; a path needs at least two")
-    log.info("mission: %d waypoints", len(points))
+    start = flip(takeoff_ne[0], takeoff_ne[1], 0.0)[:2] + (points[0][2],)
+    if math.dist(start, points[0]) > SAME_POINT_M:
+        points.insert(0, start)
+    log.info("mission path: %d waypoints from (%.2f, %.2f, %.2f)", len(points), *points[0])
     return points
 
 
@@ -82,5 +112,5 @@ def _home(link, timeout_s: float) -> Home:
         if time.perf_counter() > deadline:
             raise ValueError("no HOME_POSITION from the vehicle")
         link.endpoint.send(link.command_message(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION))
-        link.poll(0.3)
+        link.poll(REQUEST_WAIT_S)
     return Home(*link.status.home)

@@ -46,6 +46,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--zenoh-connect", action="append", default=[], help="zenoh endpoints to connect to")
     ap.add_argument("--no-zenoh", action="store_true", help="no truth stream or simulation control")
     ap.add_argument("--truth-every", type=int, default=1, help="publish truth every N HIL steps")
+    ap.add_argument("--spin-us", type=float, default=200.0,
+                    help="poll this long without sleeping for each actuator reply (0: always sleep)")
     ap.add_argument("--log-level", default="INFO")
     args = ap.parse_args(argv)
     try:
@@ -98,7 +100,7 @@ def main(argv=None) -> int:
         return 2
     server = HilServer(sim, endpoint, SensorSuite(args.home), recorder, control, lockstep=args.lockstep,
                        speed=args.speed, limits=RunLimits(args.end_after_disarm, args.max_sim_time),
-                       summary_path=args.summary)
+                       summary_path=args.summary, spin_s=args.spin_us * 1e-6)
 
     def stop(signum, _frame):
         log.info("signal %d: stopping", signum)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from sitl.sensors import SensorSuite
 from sitl.simulation import Simulation
-from wire.mavlink import UdpEndpoint, mavlink
+from wire.mavlink import SocketWaiter, UdpEndpoint, mavlink
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +57,7 @@ class HilServer:
     def __init__(self, sim: Simulation, endpoint: UdpEndpoint, sensors: SensorSuite, recorder,
                  control_plane=None, lockstep: bool = True, speed: float = 1.0,
                  limits: RunLimits | None = None, summary_path: Path | None = None,
-                 reply_timeout_s: float = 1.0):
+                 reply_timeout_s: float = 1.0, spin_s: float = 0.0):
         self.sim = sim
         self.link = endpoint
         self.sensors = sensors
@@ -68,6 +68,7 @@ class HilServer:
         self.limits = limits or RunLimits()
         self.summary_path = summary_path
         self.reply_timeout = reply_timeout_s
+        self.reply_waiter = SocketWaiter(spin_s)  # the actuator reply: poll before sleeping
         self.paused = False
         self.pause_at: float | None = None  # simulated time at which to pause by itself
         self.ground_truth_every = 1  # HIL_STATE_QUATERNION every step unless the autopilot asks otherwise
@@ -137,7 +138,11 @@ class HilServer:
         while True:
             if self.control is not None:
                 self.control.poll(self)
-            readable, _, _ = select.select([self.link.sock], [], [], max(0.0, min(deadline - time.perf_counter(), 0.05)))
+            slice_s = max(0.0, min(deadline - time.perf_counter(), 0.05))
+            if want_actuators_for is not None:
+                readable = self.reply_waiter.wait([self.link.sock], slice_s)
+            else:
+                readable = select.select([self.link.sock], [], [], slice_s)[0]
             if readable:
                 for msg in self.link.receive():
                     got = self._handle(msg, want_actuators_for)

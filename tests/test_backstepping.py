@@ -25,7 +25,6 @@ from guidance.followers.backstepping import (
     desired_axes_rate,
     sigmoid,
     sigmoid_rate,
-    table4_params,
     timing_law,
     vee_of_rd_rate,
 )
@@ -76,7 +75,7 @@ def first_output(params=None, **state_kw):
 
 # --- parameters and variants ----------------------------------------------------------------------
 def test_table4_section_carries_the_paper_gains():
-    p = table4_params()
+    p = follower_params("backstepping")
     assert (p["k1"], p["k2"], p["k3"], p["k4"], p["k_gamma"]) == (2.0, 1.0, 50.0, 2.0, 50.0)
     assert (p["l1"], p["l2"], p["p_max"], p["k_f"]) == (10.0, 2.0, 1.0, 10.0)
     assert (p["rate_hz"], p["v_path_mps"]) == (250.0, 0.5)

@@ -11,12 +11,13 @@ import time
 import numpy as np
 import pytest
 
+from guidance.followers import follower_params
+
 from airframes import load_airframe
 from guidance.followers.base import FollowerError
 from guidance.followers.feedback_linearisation import (
     FeedbackLinearisation,
     solve4,
-    table4_params,
     unwrap_angle,
     yaw_reference,
 )
@@ -220,8 +221,8 @@ def test_refuses_bad_input(monkeypatch):
         FeedbackLinearisation(Helix(), {"k21": "lots"}, AF)
     import guidance.followers.feedback_linearisation as fl_module
 
-    without_k21 = {k: v for k, v in table4_params().items() if k != "k21"}
-    monkeypatch.setattr(fl_module, "table4_params", lambda: without_k21)
+    without_k21 = {k: v for k, v in follower_params("feedback-linearisation").items() if k != "k21"}
+    monkeypatch.setattr(fl_module, "follower_params", lambda section: without_k21)
     with pytest.raises(FollowerError, match="k21"):
         FeedbackLinearisation(Helix(), {}, AF)
     monkeypatch.undo()

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -93,6 +92,11 @@ def run_bench(args) -> int:
                               "heartbeat_only_rtf": quiet.get("realtime_factor")}
     print(f"GCS streams: default {results['gcs_streams']['default_rtf'] or 0:.1f}×, "
           f"HEARTBEAT only {quiet.get('realtime_factor') or 0:.1f}× real time")
+    sleepy = fly(FlightConfig(follower="nlgl", laps=1, spin_us=0.0), out_dir / "nlgl-no-spin")
+    results["spin_wait"] = {"spin_200us_rtf": flights.get("nlgl", {}).get("realtime_factor"),
+                            "sleep_only_rtf": sleepy.get("realtime_factor")}
+    print(f"lockstep waits: poll 200 µs first {results['spin_wait']['spin_200us_rtf'] or 0:.1f}×, "
+          f"always sleep {sleepy.get('realtime_factor') or 0:.1f}× real time")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(results, indent=2))

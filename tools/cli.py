@@ -13,6 +13,7 @@ from pathlib import Path
 from guidance.followers import FOLLOWERS
 from tools.flight import FlightConfig, fly, print_progress
 from tools.launch import Stack, StackPorts
+from tools.mission_file import load_mission
 
 log = logging.getLogger("quadpath")
 
@@ -39,7 +40,9 @@ def build_parser() -> Parser:
     f = sub.add_parser("fly", help="start sitl + autopilot + guidance, fly a path, print the metrics")
     f.add_argument("--follower", choices=list(FOLLOWERS), default="nlgl")
     f.add_argument("--path", choices=("helix", "mission"), default="helix")
-    f.add_argument("--laps", type=float, default=2.0, help="laps to fly (default 2; metrics of the last)")
+    f.add_argument("--laps", type=float, help="laps to fly (default 2 of a helix, 1 of a mission; metrics of the last)")
+    f.add_argument("--mission", type=Path, metavar="FILE",
+                   help="with --path mission: waypoints to upload first (JSON or 'north east down' lines)")
     f.add_argument("--wind", choices=("none", "paper"), default="none")
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--realtime", action="store_true", help="pace to the wall clock instead of lockstep")
@@ -73,7 +76,7 @@ def build_parser() -> Parser:
     b.add_argument("--out", type=Path, default=Path("runs/bench"))
 
     e = sub.add_parser("experiment", help="the paper's campaigns (Tables 6-7, Figs 7-14)")
-    e.add_argument("campaign", choices=("steady", "transient-x", "transient-yaw", "wind", "all"))
+    e.add_argument("campaign", choices=("steady", "transient-x", "transient-yaw", "wind", "evidence", "all"))
     e.add_argument("--out", type=Path, required=True)
     e.add_argument("--followers", nargs="*", default=list(FOLLOWERS))
     e.add_argument("--jobs", type=int, default=2, help="stacks run side by side")
@@ -103,18 +106,33 @@ def main(argv=None) -> int:
 
 
 def cmd_fly(args) -> int:
+    if args.laps is None:
+        args.laps = 1.0 if args.path == "mission" else 2.0
     if args.laps <= 0 or args.speed <= 0:
         print("quadpath fly: error: --laps and --speed must be positive", file=sys.stderr)
         return 2
+    if (args.path == "mission") != (args.mission is not None):
+        print("quadpath fly: error: --path mission and --mission FILE go together", file=sys.stderr)
+        return 2
+    if args.mission is not None:
+        try:
+            load_mission(args.mission)
+        except ValueError as exc:
+            print(f"quadpath fly: error: {exc}", file=sys.stderr)
+            return 2
     cfg = FlightConfig(follower=args.follower, path=args.path, laps=args.laps, wind=args.wind, seed=args.seed,
                        lockstep=not args.realtime, speed=args.speed, latency_ms=args.latency_ms,
                        airframe=args.airframe, rate_hz=args.rate_hz, follower_set=dict(args.set),
-                       gcs_streams=not args.quiet_gcs)
+                       gcs_streams=not args.quiet_gcs, mission=str(args.mission) if args.mission else None)
     run_dir = args.out or Path("runs") / f"fly-{args.follower}"
     print(f"quadpath fly: {cfg.follower} on the {cfg.path}, {cfg.laps:g} laps, "
           f"{'lockstep' if cfg.lockstep else 'real time'}, wind {cfg.wind}, seed {cfg.seed} -> {run_dir}",
           file=sys.stderr, flush=True)
-    metrics = fly(cfg, run_dir, progress=print_progress)
+    try:
+        metrics = fly(cfg, run_dir, progress=print_progress)
+    except RuntimeError as exc:  # the stack refused the set-up (e.g. the mission upload)
+        print(f"quadpath fly: error: {exc}", file=sys.stderr)
+        return 1
     print(format_metrics(metrics))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -159,7 +177,7 @@ def cmd_up(args) -> int:
         sitl = stack.start_sitl("--spawn", args.spawn, "--wind", args.wind, "--seed", str(args.seed),
                                 "--airframe", args.airframe, *mode)
         extra = [a for e in args.endpoint for a in ("--endpoint", e)]
-        ap = stack.start_autopilot("--airframe", args.airframe, *extra)
+        ap = stack.start_autopilot("--airframe", args.airframe, "--tlog", str(args.out / "gcs.tlog"), *extra)
         time.sleep(0.5)
         if not (sitl.running() and ap.running()):
             print("quadpath up: the stack did not start:\n" + sitl.tail() + "\n" + ap.tail(), file=sys.stderr)
@@ -170,6 +188,7 @@ def cmd_up(args) -> int:
         for e in args.endpoint:
             print(f"  extra                             udp {e}")
         print(f"  zenoh truth + sim control         tcp/127.0.0.1:{args.zenoh_port}  quadpath/quad/...")
+        print(f"  GCS link telemetry log            {args.out / 'gcs.tlog'}  (mavlogdump.py reads it)")
         print("  Ctrl-C stops", flush=True)
         try:
             while not stopping and sitl.running() and ap.running():

@@ -13,7 +13,9 @@ from pathlib import Path
 from paths import Helix
 from tools.launch import Stack, StackPorts
 from tools.metrics import flight_metrics
+from tools.mission_file import load_mission, upload_mission
 from wire.bus import guidance_status_key, open_session
+from wire.geodesy import Home
 
 log = logging.getLogger(__name__)
 
@@ -32,12 +34,14 @@ class FlightConfig:
     rate_hz: float | None = None
     follower_set: dict = field(default_factory=dict)  # follower parameter / variant overrides
     gcs_streams: bool = True
+    spin_us: float = 200.0  # lockstep waits poll this long before sleeping (sitl, autopilot)
+    mission: str | None = None  # mission file, uploaded over the GCS link before the guidance starts
     max_sim_time_s: float = 900.0
     wall_timeout_s: float | None = None
 
     def spawn(self) -> tuple[tuple[float, float, float], float]:
         """Where the vehicle starts: on the ground below the path start, facing along the path
-        (NED position, yaw deg).  A mission starts at home; the flight plan flies to its start."""
+        (NED position, yaw deg).  A mission starts at home, below its path's start (guidance.path_choice)."""
         if self.path == "helix":
             h = Helix()
             x, y, _ = h.point(h.gamma_start)
@@ -54,6 +58,7 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.json").write_text(json.dumps(asdict(cfg), indent=2))
+    mission = load_mission(cfg.mission) if cfg.mission else None  # a bad file fails before anything starts
     (north, east, down), yaw_deg = cfg.spawn()
     truth, summary, record = run_dir / "truth.bin", run_dir / "sitl.json", run_dir / "guidance.json"
     for stale in (truth, summary, record):
@@ -66,13 +71,18 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
         stack.start_sitl("--spawn", f"{north},{east},{down}", "--spawn-yaw-deg", str(yaw_deg),
                          "--airframe", cfg.airframe, "--wind", cfg.wind, "--seed", str(cfg.seed),
                          "--truth-log", str(truth), "--summary", str(summary),
-                         "--end-after-disarm", "1.0", "--max-sim-time", str(cfg.max_sim_time_s), *mode)
-        ap_args = ["--airframe", cfg.airframe, "--param", f"QP_LINK_LAT_MS={cfg.latency_ms}"]
+                         "--end-after-disarm", "1.0", "--max-sim-time", str(cfg.max_sim_time_s),
+                         "--spin-us", str(cfg.spin_us), *mode)
+        ap_args = ["--airframe", cfg.airframe, "--param", f"QP_LINK_LAT_MS={cfg.latency_ms}", "--spin-us",
+                   str(cfg.spin_us),
+                   "--tlog", str(run_dir / "gcs.tlog")]
         if cfg.lockstep:
             ap_args += ["--lockstep-wait-client", "60"]
         if not cfg.gcs_streams:
             ap_args += ["--gcs-streams", "heartbeat"]
         stack.start_autopilot(*ap_args)
+        if mission is not None:
+            upload_mission(mission.items(Home()), stack.ports.gcs_remote)
         g_args = ["--follower", cfg.follower, "--path", cfg.path, "--laps", str(cfg.laps), "--airframe",
                   cfg.airframe, "--record", str(record), "--max-sim-time", str(cfg.max_sim_time_s)]
         g_args += [] if cfg.lockstep else ["--realtime"]

@@ -77,24 +77,22 @@ class Track:
         return int(hits[0]) if len(hits) else None
 
     def segment(self, i0: int, i1: int) -> dict:
-        """Metrics over samples [i0, i1)."""
+        """Metrics over samples [i0, i1); sample i1 (or the last one) closes the interval in time."""
+        close = min(i1, len(self.t) - 1)
         sl = slice(i0, i1)
-        t = self.t[sl]
-        if len(t) < 2:
+        if close - i0 < 1:
             return {}
-        dt = np.diff(self.t[i0:i1 + 1]) if i1 < len(self.t) else np.diff(t)
-        du = np.abs(np.diff(self.commands[i0:i1 + 1], axis=0)) if i1 < len(self.t) else np.abs(np.diff(self.commands[sl], axis=0))
-        effort = float(np.mean(du.sum(axis=1) / 4.0 / dt[:len(du)])) if len(du) else 0.0
-        end_t = self.t[i1] if i1 < len(self.t) else t[-1]
+        dt = np.diff(self.t[i0:close + 1])
+        du = np.abs(np.diff(self.commands[i0:close + 1], axis=0)).sum(axis=1) / 4.0
         return {
-            "lap_time_s": float(end_t - t[0]),
+            "lap_time_s": float(self.t[close] - self.t[i0]),
             "mean_distance_m": float(np.mean(self.distance[sl])),
             "max_distance_m": float(np.max(self.distance[sl])),
             "mean_abs_yaw_error_deg": float(np.degrees(np.mean(np.abs(self.yaw_error[sl])))),
             "mean_yaw_error_deg": float(np.degrees(np.mean(self.yaw_error[sl]))),
             "mean_speed_mps": float(np.mean(self.speed[sl])),
-            "gamma_travelled": float((self.gamma[i1] if i1 < len(self.t) else self.gamma[-1]) - self.gamma[i0]),
-            "control_effort": effort,
+            "gamma_travelled": float(self.gamma[close] - self.gamma[i0]),
+            "control_effort": float(np.mean(du / dt)),  # eq. (49), % per s
         }
 
     def laps(self, lap_gamma: float, laps: float) -> list[dict]:
@@ -164,7 +162,7 @@ def flight_metrics(truth_path, record_path, sitl_summary_path=None, wall_time_s:
         "airframe": truth.header.get("airframe"),
         "physics_us_per_step": summary.get("physics_us_per_step"),
         "truth_rows": len(truth),
-        "paper_table6": PAPER_TABLE6.get(follower),
+        "paper_table6": PAPER_TABLE6.get(follower) if record.get("path") == "helix" else None,
     }
     if extra:
         out.update(extra)

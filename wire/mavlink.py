@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import logging
 import os
+import select
 import socket
+import time
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402  (needs MAVLINK20 first)
@@ -18,6 +20,7 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402  (needs MAVLI
 log = logging.getLogger(__name__)
 
 LOOPBACK = "127.0.0.1"
+MAX_DATAGRAMS_PER_READ = 64  # per receive call; a flood must not keep a program's loop from running
 
 #: quadpath's lockstep-client registration (DESIGN §5), in the MAV_CMD_USER range:
 #: param1 = 1 register / 0 unregister, param2 = message id the client answers (e.g. ODOMETRY 331),
@@ -93,9 +96,11 @@ class UdpEndpoint:
         return [msg for msg, _ in self.receive_with_sender()]
 
     def receive_with_sender(self) -> list:
-        """Like ``receive``, as (message, sender address) pairs."""
+        """Like ``receive``, as (message, sender address) pairs.  At most MAX_DATAGRAMS_PER_READ
+        datagrams per call: under a flood the caller's loop still runs between reads (DESIGN §9);
+        what is left stays readable for the next select."""
         out = []
-        while True:
+        for _ in range(MAX_DATAGRAMS_PER_READ):
             try:
                 data, addr = self.sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
@@ -110,15 +115,25 @@ class UdpEndpoint:
                 msgs = self.mav.parse_buffer(data) or []
             except Exception:  # pymavlink raises on some malformed frames even when robust
                 self.rx_dropped += 1
-                self.mav.buf = bytearray()
-                self.mav.buf_index = 0
-                continue
+                msgs = []
+            if self.mav.buf_len() > 0:  # a frame cut off at the datagram's end
+                self.rx_dropped += 1
+            self._reset_parser()
             for m in msgs:
                 if m.get_type() == "BAD_DATA" or m.get_msgId() < 0:
                     self.rx_dropped += 1
                 else:
                     self.rx_messages += 1
                     out.append((m, addr))
+        return out
+
+    def _reset_parser(self) -> None:
+        """Each datagram holds whole frames (MAVLink over UDP): what one leaves unfinished is garbage,
+        and must not swallow the start of the next datagram."""
+        mav = self.mav
+        mav.buf, mav.buf_index = bytearray(), 0
+        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        mav.have_prefix_error = False
 
     def close(self) -> None:
         self.sock.close()
@@ -134,3 +149,38 @@ def finite(*values: float) -> bool:
         if not (v == v) or v in (float("inf"), float("-inf")):
             return False
     return True
+
+
+class SocketWaiter:
+    """Waits for readable sockets, first polling without sleeping for up to ``spin_s``.
+
+    In lockstep the partner answers within tens of µs, and a process woken from sleep costs more
+    than that (a loopback round trip falls from ~120 to ~40 µs here).  Spinning only pays while a
+    core is free for the partner, so the waiter keeps a running hit rate and stops spinning for a
+    while when most spins end empty (a loaded machine, or several stacks sharing the cores)."""
+
+    BACK_OFF_WAITS = 2000
+
+    def __init__(self, spin_s: float = 0.0):
+        self.spin_s = spin_s
+        self._hit_rate = 1.0
+        self._skip = 0
+
+    def wait(self, socks: list, timeout_s: float) -> list:
+        if self.spin_s > 0.0 and self._skip == 0 and timeout_s > 0.0:
+            end = time.perf_counter() + min(self.spin_s, timeout_s)
+            while True:
+                ready = select.select(socks, [], [], 0.0)[0]
+                if ready:
+                    self._hit_rate = 0.95 * self._hit_rate + 0.05
+                    return ready
+                if time.perf_counter() >= end:
+                    break
+                os.sched_yield()
+            self._hit_rate *= 0.95
+            if self._hit_rate < 0.3:
+                self._skip, self._hit_rate = self.BACK_OFF_WAITS, 1.0
+            timeout_s -= self.spin_s
+        elif self._skip:
+            self._skip -= 1
+        return select.select(socks, [], [], max(timeout_s, 0.0))[0]

@@ -58,36 +58,23 @@ from __future__ import annotations
 
 import logging
 import math
-from pathlib import Path as FilePath
 from typing import Any
 
 from airframes import Airframe
+from guidance.followers import follower_params
 from guidance.followers.base import Follower, FollowerError
 from paths import Path
 from wire.frames import body_to_world, rotation_matrix, world_to_body
 from wire.records import ThrustTorque, VehicleState
 
-try:  # Python 3.11+
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
-
 log = logging.getLogger(__name__)
 
-TABLE4_FILE = FilePath(__file__).with_name("table4.toml")
 CONSISTENT, PRINTED = "consistent", "printed"
 VARIANTS = ("path_frame", "r1d_sign", "omega_vee", "timing_law", "yaw_feedforward")
 GAINS = ("k1", "k2", "k3", "k4", "k_gamma", "l1", "l2", "p_max", "k_f", "v_path_mps")
 
 Vec3 = tuple[float, float, float]
 _TINY = 1e-12
-
-
-def table4_params() -> dict[str, Any]:
-    """The ``[common]`` and ``[backstepping]`` sections of table4.toml, merged (Table 4 + V_path)."""
-    with open(TABLE4_FILE, "rb") as fh:
-        data = tomllib.load(fh)
-    return {**data.get("common", {}), **data.get("backstepping", {})}
 
 
 # --- small vector helpers (3-tuples) -------------------------------------------------------------
@@ -248,7 +235,7 @@ class Backstepping(Follower):
     def __init__(self, path: Path, params: dict[str, Any] | None, airframe: Airframe):
         if airframe is None:  # a wrong mass alone offsets the path by ~0.3 m per 10 % (no integral action)
             raise FollowerError("backstepping needs the airframe (mass, inertia) the vehicle flies with")
-        merged = {**table4_params(), **dict(params or {})}
+        merged = {**follower_params(self.name), **dict(params or {})}
         super().__init__(path, merged)
         corners = getattr(path, "corner_gammas", ())
         if len(corners) > 2:

@@ -67,23 +67,18 @@ from __future__ import annotations
 
 import logging
 import math
-from pathlib import Path as FilePath
 from typing import Any
 
 from airframes import Airframe
+from guidance.followers import follower_params
 from guidance.followers.base import Follower, FollowerError
 from guidance.followers.fl_lie import LIE
 from paths import Path
+from wire.frames import wrap_pi
 from wire.records import ThrustTorque, VehicleState
-
-try:  # Python 3.11+
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 log = logging.getLogger(__name__)
 
-TABLE4_FILE = FilePath(__file__).with_name("table4.toml")
 SECTION = "feedback-linearisation"
 GAINS = ("k11", "k12", "k13", "k14", "k21", "k22", "k23", "k24", "k31", "k32", "k33", "k34", "k41", "k42")
 #: variant name -> allowed readings, the first one the default
@@ -98,18 +93,6 @@ TWO_PI = 2.0 * math.pi
 PIVOT_TOLERANCE = 1e-9
 #: |cos θ| below this (θ within ~0.6° of ±90°) is refused: eq. (27) has tan θ and sec θ
 COS_THETA_MIN = 0.01
-
-
-def table4_params() -> dict[str, Any]:
-    """The ``[common]`` and ``[feedback-linearisation]`` sections of table4.toml, merged."""
-    with open(TABLE4_FILE, "rb") as fh:
-        data = tomllib.load(fh)
-    return {**data.get("common", {}), **data.get(SECTION, {})}
-
-
-def wrap_pi(angle: float) -> float:
-    """Wrap to [−π, π)."""
-    return (angle + math.pi) % TWO_PI - math.pi
 
 
 def yaw_reference(theta_xy: float, psi: float) -> float:
@@ -168,7 +151,7 @@ class FeedbackLinearisation(Follower):
     default_rate_hz = 250.0
 
     def __init__(self, path: Path, params: dict[str, Any] | None, airframe: Airframe):
-        merged = {**table4_params(), **dict(params or {})}
+        merged = {**follower_params(SECTION), **dict(params or {})}
         super().__init__(path, merged)
         try:
             self._radius = float(getattr(path, "radius"))

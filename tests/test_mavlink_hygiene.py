@@ -1,0 +1,109 @@
+"""DESIGN §9 on the MAVLink links: malformed or truncated frames, bad CRCs, unknown ids, NaN/Inf and
+absurd values, floods.  Each is dropped or refused, the control loop keeps running and the vehicle
+keeps hovering; nothing leaves a traceback in the autopilot's log."""
+
+from __future__ import annotations
+
+import math
+import random
+import time
+
+import pytest
+
+from tests.mavlink_gcs import NAN, autopilot_log_clean, realtime_stack
+from wire.mavlink import mavlink as M
+
+pytestmark = pytest.mark.integration
+
+INF = math.inf
+REAL32 = M.MAV_PARAM_TYPE_REAL32
+
+
+def holding(gcs, hover) -> bool:
+    """Still at the hold: horizontally within 0.2 m; vertically within the take-off transient of
+    the Table 3 altitude loop (it overshoots MIS_TAKEOFF_ALT by ~0.55 m and settles in ~25 s)."""
+    x, y, z = gcs.position
+    return math.hypot(x - hover[0], y - hover[1]) < 0.2 and abs(-z - 2.5) < 0.7
+
+
+def garbage(gcs, rng: random.Random) -> list[bytes]:
+    """Datagrams no valid sender would write, built from a real frame."""
+    frame = bytes(gcs.mav.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+                  .pack(gcs.mav))
+    bad_crc = frame[:-1] + bytes([frame[-1] ^ 0xFF])
+    unknown_id = bytes([0xFD, 4, 0, 0, 7, 255, 190, 0x00, 0xFF, 0xFF]) + b"\x01\x02\x03\x04" + b"\x00\x00"
+    claims_more = bytes([0xFD, 255, 0, 0, 8, 255, 190, 76, 0, 0]) + b"\x00" * 20
+    signed_garbage = bytes([0xFD, 1, 0x01, 0, 9, 255, 190, 0, 0, 0, 0]) + bytes(15)
+    out = [frame[: len(frame) // 2], bad_crc, unknown_id, claims_more, signed_garbage, b"", b"\xfd", b"\xfe\x09"]
+    out += [bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 300))) for _ in range(50)]
+    out.append(bytes([0xFD]) * 500 + frame[:5])  # a frame cut by the next datagram
+    return out
+
+
+def test_malformed_and_absurd_input_is_refused_while_hovering(run_dir):
+    rng = random.Random(4)
+    with realtime_stack(run_dir) as (stack, gcs):
+        gcs.take_off()
+        hover = gcs.position
+        bind = ("127.0.0.1", stack.ports.gcs_bind)
+        for datagram in garbage(gcs, rng):
+            gcs.conn.port.sendto(datagram, bind)
+        # the last one ended in a cut-off frame: the next datagram is still read on its own, at once
+        assert gcs.result(M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE) == M.MAV_RESULT_ACCEPTED
+        # NaN / Inf in setpoints (not in OFFBOARD: dropped, counted, told once)
+        for x, vx in ((NAN, NAN), (INF, 0.0), (0.0, INF), (1e9, 0.0)):
+            gcs.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111000000,
+                                                       x, 0, -2.5, vx, 0, 0, 0, 0, 0, 0, 0)
+        gcs.mav.set_actuator_control_target_send(0, 0, 1, 1, [INF, NAN, 0, 0.5, 0, 0, 0, 0])
+        gcs.mav.set_position_target_local_ned_send(0, 1, 1, 77, 2552, 0, 0, -2.5, 0, 0, 0, 0, 0, 0, 0, 0)
+        # commands and parameters nobody could mean
+        assert gcs.result(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, NAN, NAN, NAN, INF) == M.MAV_RESULT_DENIED
+        assert gcs.result(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, NAN, 1e3, 1e3, NAN) == M.MAV_RESULT_DENIED
+        assert gcs.result(M.MAV_CMD_DO_SET_MODE, 1, 1e30, -5) == M.MAV_RESULT_UNSUPPORTED
+        assert gcs.result(M.MAV_CMD_SET_MESSAGE_INTERVAL, NAN, 1000) == M.MAV_RESULT_DENIED
+        assert gcs.result(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, NAN, 0, 0, 0, frame=200) == M.MAV_RESULT_UNSUPPORTED
+        gcs.mav.param_set_send(1, 1, b"QP_ALT_KP", INF, REAL32)
+        assert gcs.wait_message("PARAM_ERROR").error == M.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
+        gcs.conn.port.sendto(bytes(gcs.mav.param_set_encode(1, 1, b"X" * 16, 1.0, REAL32).pack(gcs.mav))
+                             .replace(b"X" * 16, b"\xff\xfe" * 8), bind)  # not text at all
+        gcs.mav.param_set_send(1, 1, b"QP_ALT_KP", 1.0, 77)  # a type that does not exist
+        assert gcs.wait_message("PARAM_ERROR") is not None
+        gcs.mav.mission_count_send(1, 1, 1, 0)
+        assert gcs.wait_message("MISSION_REQUEST_INT") is not None
+        gcs.mav.mission_item_int_send(1, 1, 0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_WAYPOINT, 0, 1,
+                                      INF, 0, 0, NAN, 0, 0, NAN, 0)
+        assert gcs.wait_message("MISSION_ACK").type == M.MAV_MISSION_ERROR
+        gcs.mav.set_mode_send(2, 1, 0x06040000)  # another system's: ignored
+
+        gcs.sleep_sim(3.0)
+        assert holding(gcs, hover), f"the vehicle left its hold: {gcs.position}"
+        assert gcs.armed and gcs.custom_mode == 0x03040000
+        assert gcs.result(M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE) == M.MAV_RESULT_ACCEPTED
+        assert any("Setpoint refused" in t for t in gcs.texts)
+        assert stack.processes["autopilot"].running()
+    assert autopilot_log_clean(stack)
+
+
+def test_a_flood_neither_crashes_nor_stalls_the_control_loop(run_dir):
+    rng = random.Random(5)
+    with realtime_stack(run_dir) as (stack, gcs):
+        gcs.take_off()
+        hover = gcs.position
+        before = gcs.sim_ms
+        bind = ("127.0.0.1", stack.ports.gcs_bind)
+        junk = garbage(gcs, rng)
+        unknown = bytes(gcs.mav.command_long_encode(1, 1, 42424, 0, 0, 0, 0, 0, 0, 0, 0).pack(gcs.mav))
+        listing = bytes(gcs.mav.param_request_list_encode(1, 1).pack(gcs.mav))
+        sent, end = 0, time.monotonic() + 1.0
+        while time.monotonic() < end:  # as fast as one Python sender goes, from the partner's own socket
+            for datagram in (unknown, listing, junk[sent % len(junk)]):
+                gcs.conn.port.sendto(datagram, bind)
+            sent += 3
+        gcs.drain()
+        assert gcs.sim_ms - before > 500, f"simulated time stood still under the flood ({sent} datagrams)"
+        gcs.sleep_sim(2.0)
+        assert holding(gcs, hover) and gcs.armed, f"the vehicle left its hold: {gcs.position}"
+        ack = gcs.command(M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, wall_s=10.0)
+        assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED, f"no answer after the flood; {gcs.texts[-3:]}"
+        assert stack.processes["autopilot"].running() and stack.processes["sitl"].running()
+    assert autopilot_log_clean(stack)
