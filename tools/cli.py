@@ -80,6 +80,7 @@ def build_parser() -> Parser:
     e.add_argument("--out", type=Path, required=True)
     e.add_argument("--followers", nargs="*", default=list(FOLLOWERS))
     e.add_argument("--jobs", type=int, default=2, help="stacks run side by side")
+    e.add_argument("--keep-truth", action="store_true", help="keep every run's truth log (3.5 MB each)")
     return ap
 
 
