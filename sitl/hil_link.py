@@ -12,7 +12,7 @@ import json
 import logging
 import select
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from sitl.sensors import SensorSuite
@@ -38,7 +38,6 @@ class PacingStats:
     steps: int = 0
     resends: int = 0
     physics_wall_s: float = 0.0
-    waits: list = field(default_factory=list)
 
     def summary(self, sim: Simulation) -> dict:
         wall = (time.perf_counter() - self.started_wall) if self.started_wall else 0.0

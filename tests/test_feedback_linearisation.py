@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from guidance.followers import follower_params
+from wire.frames import unwrap_near
 
 from airframes import load_airframe
 from guidance.followers.base import FollowerError
 from guidance.followers.feedback_linearisation import (
     FeedbackLinearisation,
     solve4,
-    unwrap_angle,
     yaw_reference,
 )
 from guidance.followers.fl_lie import LIE
@@ -252,7 +252,7 @@ def test_yaw_reference_is_the_tangent_within_pi_of_psi():
 def test_fz_is_unwrapped_across_laps():
     """errata 10: ϑ is tracked across laps, so h2 = z − (c ϑ + z0) stays ≈ 0 on the helix and h3 = A ϑ
     keeps growing; atan2 alone would make h2 jump by 2π c at the first half-lap (ϑ = π)."""
-    assert unwrap_angle(-math.pi + 0.01, math.pi - 0.01) == pytest.approx(math.pi + 0.01)
+    assert unwrap_near(-math.pi + 0.01, math.pi - 0.01) == pytest.approx(math.pi + 0.01)
     fl = FeedbackLinearisation(Helix(), {}, AF)
     gammas = np.arange(0.0, 4 * math.pi + 0.5, 0.05)
     h2, h3, g_out = [], [], []

@@ -274,7 +274,8 @@ def table6_discussion(table: dict, effort: dict, evidence: dict | None) -> list[
             return _num(e.get(f, {}).get("normalised"), ".2f")
 
         text = ["**Computational effort.** Ours, per call: " + ", ".join(f"{label(f)} {norm(f)}" for f in _followers(e))
-                + "; paper: BS 57.39, FL 1.49, NLGL 1, CC 1.01."]
+                + "; paper: " + ", ".join(f"{label(f)} {PAPER_TABLE6_ROWS[f]['computational_effort']:g}"
+                                          for f in PAPER_TABLE6_ROWS) + "."]
         fl_n = e.get("feedback-linearisation", {}).get("normalised")
         fl_p = _get(table, "feedback-linearisation", "paper", "computational_effort")
         if fl_n and fl_p and max(fl_n, fl_p) / min(fl_n, fl_p) < SIMILAR_RATIO:

@@ -139,18 +139,6 @@ class UdpEndpoint:
         self.sock.close()
 
 
-def send_statustext(endpoint: UdpEndpoint, severity: int, text: str) -> None:
-    endpoint.send(mavlink.MAVLink_statustext_message(severity, text[:50].encode()))
-
-
-def finite(*values: float) -> bool:
-    """All values are finite numbers (input hygiene for anything from the network)."""
-    for v in values:
-        if not (v == v) or v in (float("inf"), float("-inf")):
-            return False
-    return True
-
-
 class SocketWaiter:
     """Waits for readable sockets, first polling without sleeping for up to ``spin_s``.
 

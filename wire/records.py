@@ -54,6 +54,9 @@ class VehicleState(NamedTuple):
     def speed(self) -> float:
         return math.sqrt(self.u * self.u + self.v * self.v + self.w * self.w)
 
+    def is_finite(self) -> bool:
+        return all(math.isfinite(value) for value in self)
+
 
 class VelocityAltitudeYaw(NamedTuple):
     """The geometric followers' output (Algorithms 3–4): body-x/y velocity, altitude, yaw.

@@ -64,7 +64,7 @@ from airframes import Airframe
 from guidance.followers import follower_params
 from guidance.followers.base import Follower, FollowerError
 from paths import Path
-from wire.frames import body_to_world, rotation_matrix, world_to_body
+from wire.frames import body_to_world, flip, rotation_matrix, world_to_body
 from wire.records import ThrustTorque, VehicleState
 
 log = logging.getLogger(__name__)
@@ -88,11 +88,6 @@ def _cross(a: Vec3, b: Vec3) -> Vec3:
 
 def _norm(a: Vec3) -> float:
     return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-
-
-def _flip(a: Vec3) -> Vec3:
-    """The 180° rotation about x between the survey's frames and those of [15] (its own inverse)."""
-    return a[0], -a[1], -a[2]
 
 
 def _cols_vec(c1: Vec3, c2: Vec3, c3: Vec3, a: Vec3) -> Vec3:
@@ -360,7 +355,7 @@ class Backstepping(Follower):
         # ... and the path with it (errata 1).
         pd, pd1, pd2 = self.path.point(gamma), self.path.tangent(gamma), self.path.curvature(gamma)
         if self._flip_path:
-            pd, pd1, pd2 = _flip(pd), _flip(pd1), _flip(pd2)
+            pd, pd1, pd2 = flip(*pd), flip(*pd1), flip(*pd2)
 
         # Line 2: ṗ_d = p′_d γ̇.
         pd_dot = (pd1[0] * gamma_dot, pd1[1] * gamma_dot, pd1[2] * gamma_dot)
@@ -471,6 +466,5 @@ class Backstepping(Follower):
 
 
 def _check_finite(state: VehicleState) -> None:
-    for value in state:
-        if not math.isfinite(value):
-            raise FollowerError(f"non-finite vehicle state: {state}")
+    if not state.is_finite():
+        raise FollowerError(f"non-finite vehicle state: {state}")

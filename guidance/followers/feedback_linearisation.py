@@ -74,7 +74,7 @@ from guidance.followers import follower_params
 from guidance.followers.base import Follower, FollowerError
 from guidance.followers.fl_lie import LIE
 from paths import Path
-from wire.frames import wrap_pi
+from wire.frames import unwrap_near
 from wire.records import ThrustTorque, VehicleState
 
 log = logging.getLogger(__name__)
@@ -97,12 +97,7 @@ COS_THETA_MIN = 0.01
 
 def yaw_reference(theta_xy: float, psi: float) -> float:
     """Algorithm 2 line 8: η21_ref = h3/A + π/2 = ϑ + π/2, taken within π of ψ (|η21_ref − ψ| ≤ π)."""
-    return psi + wrap_pi(theta_xy + HALF_PI - psi)
-
-
-def unwrap_angle(raw: float, previous: float) -> float:
-    """The angle equal to ``raw`` modulo 2π nearest to ``previous`` (errata 10: ϑ across laps)."""
-    return previous + wrap_pi(raw - previous)
+    return unwrap_near(theta_xy + HALF_PI, psi)
 
 
 def solve4(a, b, col_scale) -> tuple[float, float, float, float] | None:
@@ -268,7 +263,7 @@ class FeedbackLinearisation(Follower):
         vw = ss * ct * u + (ss * st * sf + cs * cf) * v + (ss * st * cf - cs * sf) * w
         ww = -st * u + ct * sf * v + ct * cf * w
         # Lines 2–5, eq. (36): the outputs, with ϑ unwrapped across laps (errata 10).
-        theta_xy = unwrap_angle(math.atan2(y, x), self._theta_xy)
+        theta_xy = unwrap_near(math.atan2(y, x), self._theta_xy)  # errata 10: ϑ unwrapped across laps
         self._theta_xy = theta_xy
         self._position = (x, y, z)
         if not abs(ct) > COS_THETA_MIN:  # eq. (27)'s tan θ and sec θ: the ZYX Euler singularity
@@ -338,5 +333,5 @@ class FeedbackLinearisation(Follower):
 
 
 def _check_finite(state: VehicleState) -> None:
-    if not all(math.isfinite(v) for v in state):
+    if not state.is_finite():
         raise FollowerError("feedback linearisation: non-finite vehicle state")
