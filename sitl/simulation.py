@@ -69,8 +69,6 @@ class Simulation:
             raise ValueError("an airborne start needs an altitude above the ground (down < 0)")
         rpm = None if initial.rpm is None else [initial.rpm] * 4
         self.quad.place(x=x, y=y, z=z if initial.airborne else 0.0, psi=psi, rpm=rpm)
-        if initial.airborne:
-            self.quad.on_ground = False
 
     def set_wind(self, wind) -> None:
         self.wind = wind

@@ -50,6 +50,7 @@ from tools.campaign import CampaignStack, RunSpec, helix_description
 from tools.metrics import PAPER_TABLE6, PAPER_TABLE7, Track
 from wire.frames import flip
 from wire.records import VehicleState
+from wire.frames import wrap_pi
 from wire.truth import TruthLog
 
 log = logging.getLogger(__name__)
@@ -383,7 +384,7 @@ def nearest_anywhere(track: Track) -> tuple[np.ndarray, np.ndarray]:
         c = path.closest((float(p[0]), float(p[1]), float(p[2])))
         distance[i], heading[i] = c.distance, path.heading(c.gamma)
     yaw = track.yaw_error + np.array([path.heading(float(g)) for g in track.gamma])  # the vehicle's yaw
-    return distance, (yaw - heading + math.pi) % (2.0 * math.pi) - math.pi
+    return distance, wrap_pi(yaw - heading)
 
 
 def wind_sensitivity(outcome: RunOutcome) -> dict:

@@ -16,6 +16,7 @@ from pathlib import Path as FilePath
 import numpy as np
 
 from paths import Path, path_from_description
+from wire.frames import wrap_pi
 from wire.truth import TruthLog
 
 #: the survey's Table 6 (steady state, one lap) and Table 7 (100 s of wind)
@@ -65,7 +66,7 @@ class Track:
             g = c.gamma
             self.gamma[i], self.distance[i] = g, c.distance
             heading[i] = path.heading(g)
-        self.yaw_error = (yaw - heading + math.pi) % (2.0 * math.pi) - math.pi
+        self.yaw_error = wrap_pi(yaw - heading)  # works on arrays too
         self.path = path
 
     def __len__(self) -> int:

@@ -23,6 +23,12 @@ def _num(v, spec: str = ".3g") -> str:
     return format(v, spec) if isinstance(v, (int, float)) and v is not None and math.isfinite(v) else "–"
 
 
+def _pair(ours: dict, paper: dict, key: str, spec: str | None = None) -> str:
+    """An "ours / paper" table cell; ``spec`` None formats a distance with ``_dist``."""
+    fmt = _dist if spec is None else (lambda v: _num(v, spec))
+    return f"{fmt(ours.get(key))} / {fmt(paper.get(key))}"
+
+
 def _dist(v) -> str:
     """A distance readable from µm to m."""
     if not isinstance(v, (int, float)) or v is None or not math.isfinite(v):
@@ -82,11 +88,11 @@ def steady_section(steady: dict, evidence: dict | None) -> list[str]:
              "|---|---|---|---|---|---|"]
     for f in fs:
         o, p = table[f]["ours"], table[f]["paper"] or {}
-        lines.append(f"| {label(f)} | {_num(o.get('lap_time_s'), '.2f')} / {_num(p.get('lap_time_s'), '.2f')} | "
-                     f"{_dist(o.get('mean_distance_m'))} / {_dist(p.get('mean_distance_m'))} | "
-                     f"{_num(o.get('mean_abs_yaw_error_deg'), '.2f')} / {_num(p.get('mean_abs_yaw_error_deg'), '.2f')} | "
-                     f"{_num(o.get('mean_speed_mps'), '.4f')} / {_num(p.get('mean_speed_mps'), '.4f')} | "
-                     f"{_num(o.get('computational_effort'), '.2f')} / {_num(p.get('computational_effort'), '.2f')} |")
+        lines.append(f"| {label(f)} | {_pair(o, p, 'lap_time_s', '.2f')} | "
+                     f"{_pair(o, p, 'mean_distance_m')} | "
+                     f"{_pair(o, p, 'mean_abs_yaw_error_deg', '.2f')} | "
+                     f"{_pair(o, p, 'mean_speed_mps', '.4f')} | "
+                     f"{_pair(o, p, 'computational_effort', '.2f')} |")
     eff = steady.get("computational_effort", {})
     lines += ["", ("**Computational effort** (last column), measured the paper's way: the follower's computation time "
               "per call divided by the time of one 1 ms step of the vehicle dynamics "
@@ -469,10 +475,10 @@ def wind_section(res: dict) -> list[str]:
              "|---|---|---|---|---|---|---|---|"]
     for f in fs:
         o, p = table[f]["ours"], table[f]["paper"] or {}
-        lines.append(f"| {label(f)} | {_dist(o.get('mean_distance_m'))} / {_dist(p.get('mean_distance_m'))} | "
-                     f"{_num(o.get('mean_abs_yaw_error_deg'), '.2f')} / {_num(p.get('mean_abs_yaw_error_deg'), '.2f')} | "
-                     f"{_num(o.get('mean_speed_mps'), '.4f')} / {_num(p.get('mean_speed_mps'), '.4f')} | "
-                     f"{_num(o.get('gamma_travelled'), '.2f')} / {_num(p.get('gamma_travelled'), '.2f')} | "
+        lines.append(f"| {label(f)} | {_pair(o, p, 'mean_distance_m')} | "
+                     f"{_pair(o, p, 'mean_abs_yaw_error_deg', '.2f')} | "
+                     f"{_pair(o, p, 'mean_speed_mps', '.4f')} | "
+                     f"{_pair(o, p, 'gamma_travelled', '.2f')} | "
                      f"{_dist(o.get('max_distance_m'))} | {_dist(o.get('mean_distance_anywhere_m'))} | "
                      f"{_num(o.get('mean_abs_yaw_error_anywhere_deg'), '.2f')} |")
     lines.append("")
