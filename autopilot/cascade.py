@@ -16,12 +16,12 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from airframes import Airframe
+from quadpath_interfaces.airframe import Airframe
 from autopilot.estimator import Estimate
 from autopilot.mixer import mix_corrections
 from autopilot.params import ParamStore
 from autopilot.pid import PID
-from wire.frames import wrap_pi
+from quadpath_interfaces.frames import wrap_pi
 
 
 class CascadeTarget(NamedTuple):

@@ -22,9 +22,9 @@ from autopilot.cascade import CascadeTarget
 from autopilot.estimator import Estimate
 from autopilot.params import ParamStore
 from autopilot.setpoints import MotionSetpoint
-from wire.mavlink import mavlink
-from wire.px4 import FlightMode
-from wire.records import ThrustTorque
+from quadpath_interfaces.mavlink import mavlink
+from quadpath_interfaces.px4 import FlightMode
+from quadpath_interfaces.records import ThrustTorque
 
 log = logging.getLogger(__name__)
 

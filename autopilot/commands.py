@@ -19,9 +19,9 @@ import math
 from typing import NamedTuple
 
 from autopilot.commander import FORCE_MAGIC
-from wire.frames import flip
-from wire.mavlink import CMD_LOCKSTEP_CLIENT, mavlink
-from wire.px4 import FlightMode, mode_from_parts
+from quadpath_interfaces.frames import flip
+from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, mavlink
+from quadpath_interfaces.px4 import FlightMode, mode_from_parts
 
 log = logging.getLogger(__name__)
 M = mavlink

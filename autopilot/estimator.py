@@ -6,8 +6,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from wire.frames import flip, quaternion_to_euler
-from wire.records import VehicleState
+from quadpath_interfaces.frames import flip, quaternion_to_euler
+from quadpath_interfaces.records import VehicleState
 
 
 class Estimate(NamedTuple):

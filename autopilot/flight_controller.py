@@ -16,7 +16,7 @@ import json
 import logging
 import time
 
-from airframes import Airframe
+from quadpath_interfaces.airframe import Airframe
 from autopilot.battery import Battery
 from autopilot.cascade import CascadeTarget, Table3Cascade
 from autopilot.commander import Commander
@@ -30,9 +30,9 @@ from autopilot.mixer import ThrustTorqueAllocator
 from autopilot.params import ParamProtocol, ParamStore
 from autopilot.setpoints import SetpointRejected, decode_actuator_target, decode_position_target
 from autopilot.telemetry import Telemetry, heartbeat
-from wire.bus import autopilot_status_key
-from wire.geodesy import Home
-from wire.mavlink import CMD_LOCKSTEP_CLIENT, SocketWaiter, UdpEndpoint, mavlink
+from quadpath_interfaces.bus import autopilot_status_key
+from quadpath_interfaces.geodesy import Home
+from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, SocketWaiter, UdpEndpoint, mavlink
 
 log = logging.getLogger(__name__)
 M = mavlink

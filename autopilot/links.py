@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from wire.mavlink import UdpEndpoint, mavlink
+from quadpath_interfaces.mavlink import UdpEndpoint, mavlink
 
 M = mavlink
 

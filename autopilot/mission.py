@@ -14,9 +14,9 @@ from dataclasses import dataclass
 from typing import Callable
 
 from autopilot.cascade import CascadeTarget
-from wire.frames import flip
-from wire.geodesy import Home
-from wire.mavlink import mavlink
+from quadpath_interfaces.frames import flip
+from quadpath_interfaces.geodesy import Home
+from quadpath_interfaces.mavlink import mavlink
 
 M = mavlink
 NAV_COMMANDS = (M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH)

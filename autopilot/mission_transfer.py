@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass, field
 
 from autopilot.mission import MissionItem
-from wire.mavlink import mavlink
+from quadpath_interfaces.mavlink import mavlink
 
 log = logging.getLogger(__name__)
 M = mavlink

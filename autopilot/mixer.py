@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from airframes import Airframe
+from quadpath_interfaces.airframe import Airframe
 
 
 def mix_corrections(layout: str, u_z: float, u_phi: float, u_theta: float, u_psi: float) -> list[float]:

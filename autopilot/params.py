@@ -21,7 +21,7 @@ try:
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
-from wire.mavlink import mavlink
+from quadpath_interfaces.mavlink import mavlink
 
 log = logging.getLogger(__name__)
 

@@ -18,10 +18,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from airframes import Airframe
-from wire.actuator_controls import from_controls
-from wire.mavlink import mavlink
-from wire.records import ThrustTorque
+from quadpath_interfaces.airframe import Airframe
+from quadpath_interfaces.actuator_controls import from_controls
+from quadpath_interfaces.mavlink import mavlink
+from quadpath_interfaces.records import ThrustTorque
 
 IGNORE_X, IGNORE_Y, IGNORE_Z = 1, 2, 4
 IGNORE_VX, IGNORE_VY, IGNORE_VZ = 8, 16, 32

@@ -6,9 +6,9 @@ from __future__ import annotations
 import math
 
 from autopilot.commander import Commander
-from wire.frames import euler_to_quaternion, flip, flip_euler
-from wire.mavlink import mavlink
-from wire.px4 import FlightMode
+from quadpath_interfaces.frames import euler_to_quaternion, flip, flip_euler
+from quadpath_interfaces.mavlink import mavlink
+from quadpath_interfaces.px4 import FlightMode
 
 M = mavlink
 

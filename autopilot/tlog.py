@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 from typing import Iterator
 
-from wire.mavlink import UdpEndpoint
+from quadpath_interfaces.mavlink import UdpEndpoint
 
 log = logging.getLogger(__name__)
 

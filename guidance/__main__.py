@@ -10,12 +10,12 @@ import signal
 import sys
 from pathlib import Path
 
-from airframes import DEFAULT_AIRFRAME, load_airframe
+from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
 from guidance.flight_plan import PathFlight, Phase, flight_document
 from guidance.followers import FOLLOWERS, PARAMS_FILE, FollowerError, follower_params, make_follower
 from guidance.offboard import LinkLost, OffboardLink
 from guidance.path_choice import PATHS, build_path
-from wire.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE, guidance_status_key, open_session
+from quadpath_interfaces.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE, guidance_status_key, open_session
 
 log = logging.getLogger("guidance")
 

@@ -20,9 +20,9 @@ from enum import Enum
 
 from guidance.followers.base import Follower, FollowerError
 from guidance.offboard import OffboardLink
-from wire.mavlink import mavlink
-from wire.px4 import MainMode
-from wire.records import PositionYaw, VehicleState
+from quadpath_interfaces.mavlink import mavlink
+from quadpath_interfaces.px4 import MainMode
+from quadpath_interfaces.records import PositionYaw, VehicleState
 
 log = logging.getLogger(__name__)
 M = mavlink

@@ -15,11 +15,11 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 
-from wire.actuator_controls import to_controls
-from wire.frames import quaternion_to_euler
-from wire.mavlink import CMD_LOCKSTEP_CLIENT, COMP_ONBOARD, UdpEndpoint, mavlink
-from wire.px4 import FlightMode, decode_custom_mode
-from wire.records import PositionYaw, ThrustTorque, VehicleState, VelocityAltitudeYaw
+from quadpath_interfaces.actuator_controls import to_controls
+from quadpath_interfaces.frames import quaternion_to_euler
+from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, COMP_ONBOARD, UdpEndpoint, mavlink
+from quadpath_interfaces.px4 import FlightMode, decode_custom_mode
+from quadpath_interfaces.records import PositionYaw, ThrustTorque, VehicleState, VelocityAltitudeYaw
 
 log = logging.getLogger(__name__)
 M = mavlink

@@ -13,10 +13,10 @@ import logging
 import math
 import time
 
-from paths import Helix, Polyline
-from wire.frames import flip
-from wire.geodesy import Home
-from wire.mavlink import mavlink
+from guidance.paths import Helix, Polyline
+from quadpath_interfaces.frames import flip
+from quadpath_interfaces.geodesy import Home
+from quadpath_interfaces.mavlink import mavlink
 
 log = logging.getLogger(__name__)
 M = mavlink

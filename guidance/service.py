@@ -19,9 +19,9 @@ from pathlib import Path
 
 from guidance.flight_plan import AirborneRun, flight_document
 from guidance.followers import follower_params, make_follower
-from paths import path_from_description
-from wire.bus import guidance_run_key, guidance_status_key, reply_json
-from wire.records import PositionYaw
+from guidance.paths import path_from_description
+from quadpath_interfaces.bus import guidance_run_key, guidance_status_key, reply_json
+from quadpath_interfaces.records import PositionYaw
 
 log = logging.getLogger(__name__)
 

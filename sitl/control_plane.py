@@ -20,7 +20,7 @@ from pathlib import Path
 
 from sitl.simulation import InitialState
 from sitl.wind import make_wind
-from wire.bus import reply_json, sim_key
+from quadpath_interfaces.bus import reply_json, sim_key
 
 log = logging.getLogger(__name__)
 

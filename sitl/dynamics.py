@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from airframes import Airframe
+from quadpath_interfaces.airframe import Airframe
 from sitl.motors import MotorSet
 
 RPM_TO_RAD_S = math.pi / 30.0  # the π/30 of eq. (6)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from sitl.sensors import SensorSuite
 from sitl.simulation import Simulation
-from wire.mavlink import SocketWaiter, UdpEndpoint, mavlink
+from quadpath_interfaces.mavlink import SocketWaiter, UdpEndpoint, mavlink
 
 log = logging.getLogger(__name__)
 

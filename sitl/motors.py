@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from airframes import Airframe
+from quadpath_interfaces.airframe import Airframe
 
 
 class MotorSet:

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import math
 
-from wire.frames import euler_to_quaternion, flip, flip_euler, rotation_matrix
-from wire.geodesy import Home
-from wire.mavlink import mavlink
+from quadpath_interfaces.frames import euler_to_quaternion, flip, flip_euler, rotation_matrix
+from quadpath_interfaces.geodesy import Home
+from quadpath_interfaces.mavlink import mavlink
 
 # HIL_SENSOR_UPDATED_FLAGS groups, as PX4 tests them (all bits of a group)
 ACCEL_BITS = 0x7

@@ -10,9 +10,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from airframes import Airframe
+from quadpath_interfaces.airframe import Airframe
 from sitl.dynamics import Quadrotor
-from wire.frames import flip, flip_euler
+from quadpath_interfaces.frames import flip, flip_euler
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ class Simulation:
         self.hil_step += 1
 
     def truth_row(self) -> tuple[float, ...]:
-        """One row of wire.truth.COLUMNS for the current state and the commands now held."""
+        """One row of quadpath_interfaces.truth.COLUMNS for the current state and the commands now held."""
         q = self.quad
         b = q.body
         n, e, d = flip(b.x, b.y, b.z)

@@ -6,8 +6,8 @@ import json
 import logging
 from pathlib import Path
 
-from wire.bus import truth_key
-from wire.truth import TruthLogWriter, truth_sample
+from quadpath_interfaces.bus import truth_key
+from quadpath_interfaces.truth import TruthLogWriter, truth_sample
 
 log = logging.getLogger(__name__)
 

@@ -12,14 +12,14 @@ import numpy as np
 
 from types import SimpleNamespace
 
-from airframes import Airframe, load_airframe
+from quadpath_interfaces.airframe import Airframe, load_airframe
 from autopilot.cascade import CascadeTarget, Table3Cascade
 from autopilot.estimator import GroundTruthEstimator
 from autopilot.mixer import ThrustTorqueAllocator
 from autopilot.params import ParamStore, flight_params, load_gains
 from sitl.dynamics import Quadrotor
-from wire.frames import euler_to_quaternion, flip, flip_euler
-from wire.records import ThrustTorque, VehicleState
+from quadpath_interfaces.frames import euler_to_quaternion, flip, flip_euler
+from quadpath_interfaces.records import ThrustTorque, VehicleState
 
 
 def vehicle_state(quad: Quadrotor, t: float) -> VehicleState:

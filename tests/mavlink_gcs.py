@@ -17,7 +17,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from tools.launch import Stack  # noqa: E402
-from wire.mavlink import mavlink as M  # noqa: E402
+from quadpath_interfaces.mavlink import mavlink as M  # noqa: E402
 
 NAN = float("nan")
 INT32_MAX = 2**31 - 1
@@ -149,7 +149,7 @@ class Gcs:
         return None if ack is None else ack.result
 
     def set_mode(self, mode) -> int | None:
-        """DO_SET_MODE as MAVSDK sends it: base mode flags, main mode, sub mode (wire.px4.FlightMode)."""
+        """DO_SET_MODE as MAVSDK sends it: base mode flags, main mode, sub mode (quadpath_interfaces.px4.FlightMode)."""
         armed = self.last.get("HEARTBEAT") is not None and self.last["HEARTBEAT"].base_mode & 128
         return self.result(M.MAV_CMD_DO_SET_MODE, 1 | (128 if armed else 0), mode.main, mode.sub)
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from airframes import load_airframe
+from quadpath_interfaces.airframe import load_airframe
 from autopilot.mixer import ThrustTorqueAllocator, mix_corrections
 from autopilot.pid import PID
 from sitl.dynamics import Quadrotor

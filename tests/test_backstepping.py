@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from airframes import load_airframe
+from quadpath_interfaces.airframe import load_airframe
 from guidance.followers import follower_params, make_follower
 from guidance.followers.backstepping import (
     CONSISTENT,
@@ -29,10 +29,10 @@ from guidance.followers.backstepping import (
     vee_of_rd_rate,
 )
 from guidance.followers.base import FollowerError
-from paths import Helix, Polyline
+from guidance.paths import Helix, Polyline
 from tests.closed_loop import fly_thrust_torque
-from wire.frames import rotation_matrix, world_to_body, wrap_pi
-from wire.records import VehicleState
+from quadpath_interfaces.frames import rotation_matrix, world_to_body, wrap_pi
+from quadpath_interfaces.records import VehicleState
 
 AIRFRAME = load_airframe()
 GAMMA_DOT_D = 0.5 / 3.0  # eq. (45): V_path / A

@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from airframes import load_airframe
+from quadpath_interfaces.airframe import load_airframe
 from sitl.dynamics import Quadrotor
 from sitl.motors import MotorSet
 from sitl.wind import PaperWind
-from wire.frames import flip, flip_euler
+from quadpath_interfaces.frames import flip, flip_euler
 
 AF = load_airframe("table5")
 G = 9.81

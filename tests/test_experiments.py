@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from airframes import load_airframe
+from quadpath_interfaces.airframe import load_airframe
 from tools import experiments as ex
 from tools.metrics import PAPER_TABLE6
 

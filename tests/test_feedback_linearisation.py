@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from guidance.followers import follower_params
-from wire.frames import unwrap_near
+from quadpath_interfaces.frames import unwrap_near
 
-from airframes import load_airframe
+from quadpath_interfaces.airframe import load_airframe
 from guidance.followers.base import FollowerError
 from guidance.followers.feedback_linearisation import (
     FeedbackLinearisation,
@@ -22,9 +22,9 @@ from guidance.followers.feedback_linearisation import (
     yaw_reference,
 )
 from guidance.followers.fl_lie import LIE
-from paths import Helix, Polyline
+from guidance.paths import Helix, Polyline
 from tests.closed_loop import fly_thrust_torque
-from wire.records import VehicleState
+from quadpath_interfaces.records import VehicleState
 
 AF = load_airframe()
 M, G = AF.mass, AF.gravity

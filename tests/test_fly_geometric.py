@@ -11,8 +11,8 @@ import pytest
 
 from tools.flight import FlightConfig, fly
 from tools.launch import Stack
-from wire.bus import guidance_status_key, open_session
-from wire.truth import TruthLog
+from quadpath_interfaces.bus import guidance_status_key, open_session
+from quadpath_interfaces.truth import TruthLog
 
 pytestmark = pytest.mark.integration
 

@@ -5,8 +5,8 @@ import math
 import pytest
 
 from guidance.followers import follower_params, make_follower
-from paths import Helix, Path, Polyline
-from wire.records import VehicleState
+from guidance.paths import Helix, Path, Polyline
+from quadpath_interfaces.records import VehicleState
 
 L = 0.59
 V = 0.5

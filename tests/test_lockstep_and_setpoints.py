@@ -5,12 +5,12 @@ from types import SimpleNamespace
 
 import pytest
 
-from airframes import load_airframe
+from quadpath_interfaces.airframe import load_airframe
 from autopilot.lockstep import LockstepClient
 from autopilot.setpoints import SetpointRejected, decode_actuator_target, decode_position_target
-from wire.actuator_controls import from_controls, to_controls
-from wire.mavlink import mavlink as M
-from wire.records import ThrustTorque
+from quadpath_interfaces.actuator_controls import from_controls, to_controls
+from quadpath_interfaces.mavlink import mavlink as M
+from quadpath_interfaces.records import ThrustTorque
 
 AF = load_airframe()
 

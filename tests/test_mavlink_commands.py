@@ -10,9 +10,9 @@ import pytest
 
 from autopilot.flight_controller import CAPABILITIES
 from tests.mavlink_gcs import NAN, realtime_stack
-from wire.geodesy import Home
-from wire.mavlink import mavlink as M
-from wire.px4 import FlightMode
+from quadpath_interfaces.geodesy import Home
+from quadpath_interfaces.mavlink import mavlink as M
+from quadpath_interfaces.px4 import FlightMode
 
 pytestmark = pytest.mark.integration
 

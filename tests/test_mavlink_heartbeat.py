@@ -12,9 +12,9 @@ from autopilot.commander import Commander
 from autopilot.params import ParamStore, flight_params, load_gains
 from autopilot.telemetry import base_mode, heartbeat
 from tests.mavlink_gcs import realtime_stack
-from wire.mavlink import mavlink as M
-from wire.px4 import FlightMode
-from wire.records import ThrustTorque
+from quadpath_interfaces.mavlink import mavlink as M
+from quadpath_interfaces.px4 import FlightMode
+from quadpath_interfaces.records import ThrustTorque
 
 pytestmark = pytest.mark.integration
 

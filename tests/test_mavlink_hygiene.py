@@ -11,7 +11,7 @@ import time
 import pytest
 
 from tests.mavlink_gcs import NAN, autopilot_log_clean, realtime_stack
-from wire.mavlink import mavlink as M
+from quadpath_interfaces.mavlink import mavlink as M
 
 pytestmark = pytest.mark.integration
 

@@ -11,7 +11,7 @@ import pytest
 
 from tests.mavlink_gcs import SPEED, Gcs
 from tools.launch import Stack, free_port
-from wire.mavlink import mavlink as M
+from quadpath_interfaces.mavlink import mavlink as M
 
 pytestmark = pytest.mark.integration
 

@@ -11,9 +11,9 @@ import pytest
 from autopilot.mission import MissionItem
 from tests.mavlink_gcs import Gcs, realtime_stack
 from tools.mission_file import MissionPlan, load_mission
-from wire.geodesy import Home
-from wire.mavlink import mavlink as M
-from wire.px4 import FlightMode
+from quadpath_interfaces.geodesy import Home
+from quadpath_interfaces.mavlink import mavlink as M
+from quadpath_interfaces.px4 import FlightMode
 
 pytestmark = pytest.mark.integration
 

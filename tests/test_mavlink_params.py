@@ -11,7 +11,7 @@ import pytest
 
 from autopilot.params import ParamStore, decode_value, encode_value, flight_params, load_gains
 from tests.mavlink_gcs import CHANGE_MODE_FLAG, NAN, Gcs, realtime_stack
-from wire.mavlink import mavlink as M
+from quadpath_interfaces.mavlink import mavlink as M
 
 pytestmark = pytest.mark.integration
 

@@ -15,8 +15,8 @@ import pytest
 from autopilot.links import DEFAULT_RATES
 from autopilot.tlog import frames
 from tests.mavlink_gcs import Gcs, realtime_stack
-from wire.geodesy import Home
-from wire.mavlink import mavlink as M
+from quadpath_interfaces.geodesy import Home
+from quadpath_interfaces.mavlink import mavlink as M
 
 pytestmark = pytest.mark.integration
 

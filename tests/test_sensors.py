@@ -4,11 +4,11 @@ import math
 
 import pytest
 
-from airframes import load_airframe
+from quadpath_interfaces.airframe import load_airframe
 from sitl.dynamics import Quadrotor
 from sitl.sensors import ACCEL_BITS, BARO_BITS, GYRO_BITS, MAG_BITS, SensorSuite, isa_pressure_hpa
-from wire.frames import quaternion_to_euler
-from wire.geodesy import Home
+from quadpath_interfaces.frames import quaternion_to_euler
+from quadpath_interfaces.geodesy import Home
 
 HOME = Home(47.0, 8.0, 500.0)
 

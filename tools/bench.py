@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from airframes import load_airframe
+from quadpath_interfaces.airframe import load_airframe
 from sitl.dynamics import Quadrotor
 from tools.flight import FlightConfig, fly
 

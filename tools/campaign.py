@@ -16,11 +16,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from paths import Helix, path_from_description
+from guidance.paths import Helix, path_from_description
 from tools.launch import Stack
 from tools.metrics import Track, read_json
-from wire.bus import guidance_run_key, guidance_status_key, open_session, query_json, sim_key
-from wire.truth import TruthLog
+from quadpath_interfaces.bus import guidance_run_key, guidance_status_key, open_session, query_json, sim_key
+from quadpath_interfaces.truth import TruthLog
 
 log = logging.getLogger(__name__)
 

@@ -42,16 +42,16 @@ from pathlib import Path
 
 import numpy as np
 
-from airframes import DEFAULT_AIRFRAME, airframe_path, load_airframe
+from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, airframe_path, load_airframe
 from guidance.followers import FOLLOWERS, follower_params, make_follower
-from paths import Helix, path_from_description
+from guidance.paths import Helix, path_from_description
 from tools.bench import physics_us_per_step
 from tools.campaign import CampaignStack, RunSpec, helix_description
 from tools.metrics import PAPER_TABLE6, PAPER_TABLE7, Track
-from wire.frames import flip
-from wire.records import VehicleState
-from wire.frames import wrap_pi
-from wire.truth import TruthLog
+from quadpath_interfaces.frames import flip
+from quadpath_interfaces.records import VehicleState
+from quadpath_interfaces.frames import wrap_pi
+from quadpath_interfaces.truth import TruthLog
 
 log = logging.getLogger(__name__)
 

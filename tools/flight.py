@@ -10,12 +10,12 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from paths import Helix
+from guidance.paths import Helix
 from tools.launch import Stack, StackPorts
 from tools.metrics import flight_metrics
 from tools.mission_file import load_mission, upload_mission
-from wire.bus import guidance_status_key, open_session
-from wire.geodesy import Home
+from quadpath_interfaces.bus import guidance_status_key, open_session
+from quadpath_interfaces.geodesy import Home
 
 log = logging.getLogger(__name__)
 

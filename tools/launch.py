@@ -17,7 +17,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from wire.mavlink import LOOPBACK
+from quadpath_interfaces.mavlink import LOOPBACK
 
 log = logging.getLogger(__name__)
 

@@ -15,9 +15,9 @@ from pathlib import Path as FilePath
 
 import numpy as np
 
-from paths import Path, path_from_description
-from wire.frames import wrap_pi
-from wire.truth import TruthLog
+from guidance.paths import Path, path_from_description
+from quadpath_interfaces.frames import wrap_pi
+from quadpath_interfaces.truth import TruthLog
 
 #: the survey's Table 6 (steady state, one lap) and Table 7 (100 s of wind)
 PAPER_TABLE6 = {

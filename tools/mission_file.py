@@ -19,8 +19,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from wire.geodesy import Home
-from wire.mavlink import LOOPBACK, mavlink
+from quadpath_interfaces.geodesy import Home
+from quadpath_interfaces.mavlink import LOOPBACK, mavlink
 
 log = logging.getLogger(__name__)
 M = mavlink

@@ -60,12 +60,12 @@ import logging
 import math
 from typing import Any
 
-from airframes import Airframe
+from quadpath_interfaces.airframe import Airframe
 from guidance.followers import follower_params
 from guidance.followers.base import Follower, FollowerError
-from paths import Path
-from wire.frames import body_to_world, flip, rotation_matrix, world_to_body
-from wire.records import ThrustTorque, VehicleState
+from guidance.paths import Path
+from quadpath_interfaces.frames import body_to_world, flip, rotation_matrix, world_to_body
+from quadpath_interfaces.records import ThrustTorque, VehicleState
 
 log = logging.getLogger(__name__)
 

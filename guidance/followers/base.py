@@ -12,8 +12,8 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar
 
-from paths import Path
-from wire.records import ThrustTorque, VehicleState, VelocityAltitudeYaw
+from guidance.paths import Path
+from quadpath_interfaces.records import ThrustTorque, VehicleState, VelocityAltitudeYaw
 
 
 class FollowerError(RuntimeError):

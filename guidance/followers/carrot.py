@@ -4,7 +4,7 @@ ahead of the closest point, wherever the vehicle is."""
 from __future__ import annotations
 
 from guidance.followers.geometric import GeometricFollower
-from paths import ClosestPoint
+from guidance.paths import ClosestPoint
 
 
 class CarrotChasing(GeometricFollower):

@@ -3,7 +3,7 @@ gains of Table 4.
 
 An integrated guidance-and-control law (IGC, Fig. 5): state -> total thrust and body torques, no
 inner loop.  The path is built into the outputs (eq. 36), so it must be a helix about the world z axis
-(``paths.Helix``: radius A, climb c per radian, start height z0; the survey's eq. 44 has c = 1, z0 = 3)::
+(``guidance.paths.Helix``: radius A, climb c per radian, start height z0; the survey's eq. 44 has c = 1, z0 = 3)::
 
     h1 = x² + y² − A²          (→ 0: on the cylinder)
     h2 = z − f_z,  f_z = c·ϑ + z0   (→ 0: at the helix height; eq. 46 with ϑ = γ, errata 10)
@@ -69,13 +69,13 @@ import logging
 import math
 from typing import Any
 
-from airframes import Airframe
+from quadpath_interfaces.airframe import Airframe
 from guidance.followers import follower_params
 from guidance.followers.base import Follower, FollowerError
 from guidance.followers.fl_lie import LIE
-from paths import Path
-from wire.frames import unwrap_near
-from wire.records import ThrustTorque, VehicleState
+from guidance.paths import Path
+from quadpath_interfaces.frames import unwrap_near
+from quadpath_interfaces.records import ThrustTorque, VehicleState
 
 log = logging.getLogger(__name__)
 

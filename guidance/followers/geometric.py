@@ -10,9 +10,9 @@ import math
 from abc import abstractmethod
 
 from guidance.followers.base import Follower
-from paths import ClosestPoint
-from wire.frames import unwrap_near
-from wire.records import VehicleState, VelocityAltitudeYaw
+from guidance.paths import ClosestPoint
+from quadpath_interfaces.frames import unwrap_near
+from quadpath_interfaces.records import VehicleState, VelocityAltitudeYaw
 
 
 class GeometricFollower(Follower):

@@ -4,7 +4,7 @@ Euclidean distance L from the vehicle; farther than L from the path, the VTP is 
 from __future__ import annotations
 
 from guidance.followers.geometric import GeometricFollower
-from paths import ClosestPoint
+from guidance.paths import ClosestPoint
 
 
 class Nlgl(GeometricFollower):

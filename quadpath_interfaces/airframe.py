@@ -16,7 +16,7 @@ try:  # Python 3.11+
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-AIRFRAME_DIR = Path(__file__).parent  # the .toml files live beside this module
+AIRFRAME_DIR = Path(__file__).with_name("airframes")  # one .toml file per vehicle
 DEFAULT_AIRFRAME = "table5"
 
 

@@ -55,7 +55,7 @@ class Path(ABC):
         return np.array([self.point(float(g)) for g in gammas])
 
     def describe(self) -> dict:
-        """A JSON-friendly description from which ``paths.path_from_description`` rebuilds the path."""
+        """A JSON-friendly description from which ``guidance.paths.path_from_description`` rebuilds the path."""
         raise NotImplementedError(f"{type(self).__name__} cannot describe itself")
 
     @property

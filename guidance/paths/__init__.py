@@ -1,8 +1,8 @@
 """Desired paths p_d(γ) in the paper's world frame, shared by the guidance and the metrics."""
 
-from paths.base import ClosestPoint, Path
-from paths.helix import Helix
-from paths.polyline import Polyline
+from guidance.paths.base import ClosestPoint, Path
+from guidance.paths.helix import Helix
+from guidance.paths.polyline import Polyline
 
 
 def path_from_description(d: dict) -> Path:

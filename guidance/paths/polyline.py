@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from paths.base import ClosestPoint, Path, Vec3
+from guidance.paths.base import ClosestPoint, Path, Vec3
 
 
 class Polyline(Path):

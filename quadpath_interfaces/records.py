@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from wire.frames import body_to_world, flip, flip_euler, rotation_matrix
+from quadpath_interfaces.frames import body_to_world, flip, flip_euler, rotation_matrix
 
 
 class VehicleState(NamedTuple):

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from paths.base import ClosestPoint, Path, Vec3
+from guidance.paths.base import ClosestPoint, Path, Vec3
 
 
 class Helix(Path):

@@ -6,8 +6,8 @@ largest torques (``Airframe.max_torques``), controls[3] = total thrust divided b
 
 from __future__ import annotations
 
-from airframes import Airframe
-from wire.records import ThrustTorque
+from quadpath_interfaces.airframe import Airframe
+from quadpath_interfaces.records import ThrustTorque
 
 
 def to_controls(setpoint: ThrustTorque, airframe: Airframe) -> list[float]:
