@@ -1,44 +1,51 @@
-"""``python -m guidance``: the offboard client (a companion computer) that flies a path with one of the
-path followers over the autopilot's API link."""
+"""``python -m guidance``: the offboard client (a companion computer) that flies a path with a path
+follower over the autopilot's API link."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import logging
+import os
 import signal
 import sys
+import time
 from pathlib import Path
 
-from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
-from guidance.flight_plan import PathFlight, Phase, flight_document
-from guidance.followers import FOLLOWERS, PARAMS_FILE, FollowerError, follower_params, make_follower
+from guidance.flight_plan import Phase, PathFlight, flight_record
+from guidance.followers.base import FollowerError
 from guidance.offboard import LinkLost, OffboardLink
-from guidance.path_choice import PATHS, build_path
+from guidance.parameters import ParameterError, parse_assignment, read_params_file
+from guidance.path_choice import build_course
+from guidance.registry import RegistryError, follower_class
+from guidance.watchdog import CallWatchdog
+from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
 from quadpath_interfaces.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE, guidance_status_key, open_session
+from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, mavlink
 
 log = logging.getLogger("guidance")
+STATUS_EVERY_S = 0.1  # simulated s between guidance/status samples on zenoh
 
 
-def assignment(text: str) -> tuple[str, object]:
-    key, sep, value = text.partition("=")
-    if not sep:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, not {text!r}")
+def assignment(text: str) -> tuple[str, str]:
     try:
-        return key.strip(), float(value)
-    except ValueError:
-        return key.strip(), value.strip()
+        return parse_assignment(text)
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m guidance", description=__doc__)
-    ap.add_argument("--follower", choices=list(FOLLOWERS), default="nlgl")
-    ap.add_argument("--path", choices=PATHS, default="helix")
+    ap.add_argument("--follower", default="nlgl", help="registered name or module:Class (quadpath list)")
+    ap.add_argument("--path", default="helix", help="registered name, module:callable, or mission")
     ap.add_argument("--laps", type=float, default=2.0, help="laps of the path to fly (default 2)")
     ap.add_argument("--rate-hz", type=float, help="follower rate (default: the follower's own, 50 or 250 Hz)")
-    ap.add_argument("--params", default=str(PARAMS_FILE), help="follower parameter file (Table 4)")
+    ap.add_argument("--params", type=Path, help="follower parameter file (TOML: top-level keys, or "
+                                                "[common] and a table named after the follower)")
     ap.add_argument("--set", type=assignment, action="append", default=[], metavar="KEY=VALUE",
-                    help="override a follower parameter or variant (repeatable)")
+                    help="a follower parameter (repeatable; after --params)")
+    ap.add_argument("--path-set", type=assignment, action="append", default=[], metavar="KEY=VALUE",
+                    help="a path parameter (repeatable)")
     ap.add_argument("--airframe", default=DEFAULT_AIRFRAME, help="model for the control-oriented followers")
     ap.add_argument("--bind-port", type=int, default=14540, help="local UDP port (the API link's remote)")
     ap.add_argument("--autopilot-port", type=int, default=14580, help="the autopilot's API port")
@@ -51,6 +58,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--record", type=Path, help="write the flight record (events, compute time) here")
     ap.add_argument("--connect-timeout", type=float, default=30.0, help="wall s to wait for the autopilot")
     ap.add_argument("--sample-timeout", type=float, default=10.0, help="wall s without telemetry = link lost")
+    ap.add_argument("--follower-timeout", type=float, default=1.0,
+                    help="wall s a follower call may take before it counts as hung")
     ap.add_argument("--max-sim-time", type=float, default=600.0, help="give up after this simulated time")
     ap.add_argument("--vehicle", default=DEFAULT_VEHICLE)
     ap.add_argument("--zenoh-connect", action="append", default=None)
@@ -59,84 +68,141 @@ def parse_args(argv=None) -> argparse.Namespace:
     args = ap.parse_args(argv)
     if args.laps <= 0:
         ap.error("--laps must be positive")
+    if args.follower_timeout <= 0:
+        ap.error("--follower-timeout must be positive")
     return args
+
+
+def follower_settings(ref: str, params_file: Path | None, assignments: list, rate_hz: float | None) -> dict:
+    """--params, then --set, then --rate-hz: the follower's given parameters (checked when it is built)."""
+    given = read_params_file(params_file, follower_class(ref).name) if params_file else {}
+    given.update(dict(assignments))
+    if rate_hz:
+        given["rate_hz"] = rate_hz
+    return given
 
 
 def main(argv=None) -> int:
     args = parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s guidance %(levelname)s %(message)s")
     try:
-        params = follower_params(args.follower, args.params, dict(args.set))
-        rate = args.rate_hz or float(params.get("rate_hz", 0)) or None
         airframe = load_airframe(args.airframe)
+        given = follower_settings(args.follower, args.params, args.set, args.rate_hz)
+        cls = follower_class(args.follower)
+        cls.resolve_params(given)  # refuse bad parameters before touching the vehicle
         link = OffboardLink(args.bind_port, args.autopilot_port, args.system_id, airframe=airframe)
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError) as exc:  # ParameterError and RegistryError are ValueErrors
         log.error("%s", exc)
         return 2
     session = None
-    status_pub = None
     if not args.no_zenoh:
         session = open_session(connect=args.zenoh_connect or [DEFAULT_ENDPOINT])
-        status_pub = session.declare_publisher(guidance_status_key(args.vehicle))
-    stopping = []
-
-    def stop(signum, _frame):
-        stopping.append(signum)
-
-    signal.signal(signal.SIGTERM, stop)
-    signal.signal(signal.SIGINT, stop)
-    flight = None
-    code = 1
+    stopping: list = []
+    signal.signal(signal.SIGTERM, lambda signum, _f: stopping.append(signum))
+    signal.signal(signal.SIGINT, lambda signum, _f: stopping.append(signum))
     if args.serve:
-        return serve(args, link, session, airframe, stopping)
+        return serve(args, link, session, airframe)
+    try:
+        return fly(args, link, session, cls, given, airframe, stopping)
+    finally:
+        link.close()
+        if session is not None:
+            session.close()
+        if stopping:
+            log.info("stopped by signal")
+
+
+def fly(args, link: OffboardLink, session, cls, given: dict, airframe, stopping: list) -> int:
+    status_pub = session.declare_publisher(guidance_status_key(args.vehicle)) if session is not None else None
+    flight: PathFlight | None = None
+    watchdog = None
+    code = 1
     try:
         link.connect(args.connect_timeout)
-        path, lap_gamma = build_path(args.path, args.laps, link)
-        follower = make_follower(args.follower, path, params, airframe)
-        rate = rate or follower.default_rate_hz
-        interval_us = int(round(1e6 / rate))
+        course = build_course(args.path, dict(args.path_set), args.laps, link)
+        follower = build_follower(cls, args.follower, course, given, airframe)
+        interval_us = int(round(1e6 / follower.rate_hz))
         link.configure_streams(interval_us)
         if args.lockstep:
             link.register_lockstep(interval_us)
-        flight = PathFlight(link, follower, args.laps, lap_gamma)
-        log.info("flying %s on the %s, %g laps, follower at %g Hz, %s", follower.name, args.path, args.laps,
-                 rate, "lockstep" if args.lockstep else "real time")
+        watchdog = CallWatchdog(args.follower_timeout, lambda what, s: abandon(args, link, flight, what, s))
+        flight = PathFlight(link, follower, args.laps, watchdog=watchdog)
+        log.info("flying %s on the %s, %g laps, follower at %g Hz, %s", args.follower, args.path, args.laps,
+                 follower.rate_hz, "lockstep" if args.lockstep else "real time")
         next_status = 0.0
         while not flight.finished and not stopping:
             state = link.next_sample(args.sample_timeout)
             if state.t > args.max_sim_time:
-                flight._fail(state.t, f"simulated time limit {args.max_sim_time} s")
+                flight.fail(state.t, f"simulated time limit {args.max_sim_time} s")
                 break
-            messages, setpoint = flight.step(state)
-            if flight.finished:
-                link.leave_lockstep(state, messages, setpoint)
-                break
-            link.answer(state, messages, setpoint)
+            answer = flight.step(state)
+            link.reply(state, *answer)
             if status_pub is not None and state.t >= next_status:
-                next_status = state.t + 0.1
-                status_pub.put(json.dumps({"t": state.t, "phase": flight.phase.value, **follower.status()}))
-        code = 0 if flight.phase == Phase.DONE and flight.record.failure is None else 1
-    except (LinkLost, FollowerError, ValueError) as exc:
+                next_status = state.t + STATUS_EVERY_S
+                publish_status(status_pub, state.t, flight)
+        code = 0 if flight.phase == Phase.DONE and flight.failure is None else 1
+    except (LinkLost, ValueError, FollowerError) as exc:
         log.error("%s", exc)
-        code = 1
+        code = 2 if isinstance(exc, (ParameterError, RegistryError)) else 1
     finally:
+        if watchdog is not None:
+            watchdog.close()
         if flight is not None and args.record:
-            write_record(args.record, args, params, flight, rate)
-        link.close()
-        if session is not None:
-            session.close()
-    if stopping:
-        log.info("stopped by signal")
+            flight_record(flight, args.follower, args.path, flight.follower.rate_hz, args.lockstep).write(args.record)
     return code
 
 
-def serve(args, link, session, airframe, stopping: list) -> int:
+def build_follower(cls, ref: str, course, given: dict, airframe):
+    """The follower on its course; its own refusal or bug becomes one FollowerError line."""
+    try:
+        return cls(course, given, airframe)
+    except (FollowerError, ParameterError):
+        raise
+    except Exception as exc:
+        raise FollowerError(f"follower {ref} could not be built: {type(exc).__name__}: {exc}") from None
+
+
+def publish_status(pub, t: float, flight) -> None:
+    try:
+        status = flight.follower.status().to_dict()
+    except Exception:  # a plugin's status() must not end the flight; it only feeds the display
+        status = {"gamma": None}
+    pub.put(json.dumps({"t": t, "phase": flight.phase.value, **status}))
+
+
+def abandon(args, link: OffboardLink, flight: PathFlight, what: str, seconds: float) -> None:
+    """The watchdog's hand-over (from its thread, the main thread stuck in the follower): say why,
+    leave lockstep so the autopilot's offboard-loss failsafe lands the vehicle, wait until it is down,
+    write the record and end the process with status 1."""
+    why = f"{what} hung: no return within {args.follower_timeout:g} s"
+    flight.log.failure = f"{flight.phase.value}: {why}"
+    try:
+        texts = link.statustext_messages(mavlink.MAV_SEVERITY_CRITICAL, f"Guidance: {why}")
+        link.endpoint.send_all(texts + [link.command_message(CMD_LOCKSTEP_CLIENT, 0)])
+        link.lockstep = False
+        wall_end = time.monotonic() + 10.0 * args.sample_timeout
+        while time.monotonic() < wall_end:
+            state = link.try_sample(args.sample_timeout)
+            st = link.status
+            if state is not None and not st.armed and st.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
+                break
+        flight.phase = Phase.FAILED
+        if args.record:
+            flight_record(flight, args.follower, args.path, flight.follower.rate_hz, args.lockstep).write(args.record)
+    except Exception:  # nothing may keep this process alive now
+        log.exception("while abandoning the flight")
+    finally:
+        logging.shutdown()
+        os._exit(1)
+
+
+def serve(args, link, session, airframe) -> int:
     if session is None:
         log.error("--serve takes its runs over zenoh: it cannot run with --no-zenoh")
         return 2
     from guidance.service import GuidanceService
 
-    service = GuidanceService(link, session, args.vehicle, airframe, args.params)
+    service = GuidanceService(link, session, args.vehicle, airframe, args.follower_timeout)
     signal.signal(signal.SIGTERM, lambda *_: setattr(service, "stop", True))
     signal.signal(signal.SIGINT, lambda *_: setattr(service, "stop", True))
     try:
@@ -149,12 +215,6 @@ def serve(args, link, session, airframe, stopping: list) -> int:
     finally:
         link.close()
         session.close()
-
-
-def write_record(path: Path, args, params: dict, flight: PathFlight, rate: float) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    doc = flight_document(flight, args.path, args.laps, rate, args.lockstep, params)
-    path.write_text(json.dumps(doc, indent=2))
 
 
 if __name__ == "__main__":

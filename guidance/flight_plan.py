@@ -8,19 +8,27 @@ command rides in the answer to a sample: so in lockstep the whole flight happens
 instants on every run.  Commands are re-sent after ``RESEND_S`` simulated seconds without an ACK.
 Between take-off and the path the vehicle holds the path start (proof-of-life setpoints, as PX4 wants
 before OFFBOARD); the follower takes over at the first sample after the mode switch is acknowledged.
+
+If the follower fails the flight (``FollowerFault``: it raised, returned garbage, or its reset was
+refused) the guidance says why (STATUSTEXT, log, the record's ``failure``), answers one last time with
+a hold where the vehicle is, leaves lockstep and stops streaming setpoints: the autopilot's offboard-
+loss failsafe then holds and lands the vehicle (COM_OF_LOSS_T, QP_OFB_HOLD_T), as it would for a dead
+companion computer.  The flight ends, failed, once the vehicle is down and disarmed.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import time
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import NamedTuple
 
-from guidance.followers.base import Follower, FollowerError
+from guidance.follow_step import FollowerFault, FollowStep
+from guidance.followers.base import Follower
 from guidance.offboard import OffboardLink
-from quadpath_interfaces.mavlink import mavlink
+from quadpath_interfaces.flight_record import ComputeSummary, FlightRecord
+from quadpath_interfaces.mavlink import FORCE_ARM_MAGIC, mavlink
 from quadpath_interfaces.px4 import MainMode
 from quadpath_interfaces.records import PositionYaw, VehicleState
 
@@ -30,6 +38,7 @@ M = mavlink
 RESEND_S = 0.5
 MAX_TRIES = 6
 NAN = float("nan")
+LAND_COMMAND = (M.MAV_CMD_NAV_LAND, 0, 0, 0, NAN, NAN, NAN, NAN)
 
 
 class Phase(Enum):
@@ -41,8 +50,22 @@ class Phase(Enum):
     FOLLOW = "follow"
     LAND = "land"
     DISARM = "disarm"
+    FAILSAFE = "failsafe"  # the follower failed; the autopilot's failsafe brings the vehicle down
     DONE = "done"
     FAILED = "failed"
+
+
+#: phases entered during a sample that act on that same sample (the others start at the next one)
+IMMEDIATE = (Phase.FOLLOW, Phase.LAND, Phase.DISARM)
+
+
+class Answer(NamedTuple):
+    """What answers one sample: messages, then the setpoint that closes the batch (None: no answer at
+    all); ``last`` carries the lockstep unregistration with it."""
+
+    messages: list
+    setpoint: object | None
+    last: bool = False
 
 
 @dataclass
@@ -56,66 +79,33 @@ class Tolerances:
 
 
 @dataclass
-class FlightRecord:
-    """What the guidance measured; written as JSON for the metrics."""
+class FlightLog:
+    """What the flight itself notes (the follow step keeps compute times and laps)."""
 
     events: dict = field(default_factory=dict)  # phase -> simulated time it began
-    lap_times: list = field(default_factory=list)  # simulated time the follower's γ passed each lap
-    compute_ns: list = field(default_factory=list)  # follower update cost per call
     samples: int = 0
     failure: str | None = None
 
-    def compute_summary(self) -> dict:
-        ns = sorted(self.compute_ns)
-        if not ns:
-            return {"calls": 0}
-        mean = sum(ns) / len(ns)
-        return {"calls": len(ns), "mean_us": mean / 1e3, "median_us": ns[len(ns) // 2] / 1e3,
-                "p99_us": ns[min(int(len(ns) * 0.99), len(ns) - 1)] / 1e3, "max_us": ns[-1] / 1e3}
 
+class CommandSender:
+    """One command at a time, re-sent on simulated time until its ACK comes (or MAX_TRIES)."""
 
-class PathFlight:
-    def __init__(self, link: OffboardLink, follower: Follower, laps: float, lap_gamma: float,
-                 tolerances: Tolerances | None = None):
+    def __init__(self, link: OffboardLink):
         self.link = link
-        self.follower = follower
-        self.path = follower.path
-        self.tol = tolerances or Tolerances()
-        self.stop_gamma = self.path.gamma_start + laps * lap_gamma
-        self.lap_gamma = lap_gamma
-        start = self.path.point(self.path.gamma_start)
-        self.start = PositionYaw(*start, self.path.heading(self.path.gamma_start))
-        self.phase = Phase.PREPARE
-        self.record = FlightRecord()
-        self._phase_t = 0.0
-        self._command: tuple[int, object] | None = None  # (command id, message) awaiting an ACK
+        self._command: tuple[int, object] | None = None
         self._sent_t = -math.inf
         self._tries = 0
-        self._settled_since: float | None = None
-        self._hold: PositionYaw | None = None
 
     @property
-    def finished(self) -> bool:
-        return self.phase in (Phase.DONE, Phase.FAILED)
+    def pending(self) -> bool:
+        return self._command is not None
 
-    # --- helpers --------------------------------------------------------------------------------
-    def _enter(self, phase: Phase, t: float) -> None:
-        log.info("t=%7.3f s  %s", t, phase.value)
-        self.phase = phase
-        self._phase_t = t
-        self.record.events.setdefault(phase.value, t)
-
-    def _fail(self, t: float, why: str) -> None:
-        log.error("flight failed in %s: %s", self.phase.value, why)
-        self.record.failure = f"{self.phase.value}: {why}"
-        self._enter(Phase.FAILED, t)
-
-    def _issue(self, t: float, command: int, *params: float) -> None:
+    def issue(self, command: int, *params: float) -> None:
         self.link.status.acks.pop(command, None)
         self._command = (command, self.link.command_message(command, *params))
         self._sent_t, self._tries = -math.inf, 0
 
-    def _command_result(self, t: float, out: list) -> int | None:
+    def result(self, t: float, out: list) -> int | None:
         """The ACK result of the pending command, or None (re-sending it into ``out`` when due)."""
         if self._command is None:
             return None
@@ -132,114 +122,186 @@ class PathFlight:
             self._sent_t, self._tries = t, self._tries + 1
         return None
 
-    def _timed_out(self, t: float, limit: float) -> bool:
-        return t - self._phase_t > limit
+
+class PathFlight:
+    def __init__(self, link: OffboardLink, follower: Follower, laps: float, tolerances: Tolerances | None = None,
+                 watchdog=None):
+        self.link = link
+        self.follower = follower
+        self.path = follower.path
+        self.tol = tolerances or Tolerances()
+        self.laps = laps
+        self.lap_gamma = self.path.lap_gamma
+        self.stop_gamma = self.path.gamma_start + laps * self.lap_gamma
+        start = self.path.point(self.path.gamma_start)
+        self.start = PositionYaw(*start, self.path.heading(self.path.gamma_start))
+        self.phase = Phase.PREPARE
+        self.log = FlightLog()
+        self.follow = FollowStep(follower, self.lap_gamma, watchdog)
+        self.commands = CommandSender(link)
+        self._phase_t = 0.0
+        self._param_sent_t = -math.inf
+        self._settled_since: float | None = None
+        self._hold: PositionYaw | None = None
+        self._handlers = {Phase.PREPARE: self._prepare, Phase.ARM: self._arm, Phase.TAKEOFF: self._takeoff,
+                          Phase.SETTLE: self._settle, Phase.OFFBOARD: self._offboard, Phase.FOLLOW: self._follow,
+                          Phase.LAND: self._land, Phase.DISARM: self._disarm, Phase.FAILSAFE: self._failsafe,
+                          Phase.DONE: self._hold_here, Phase.FAILED: self._hold_here}
+
+    @property
+    def finished(self) -> bool:
+        return self.phase in (Phase.DONE, Phase.FAILED)
+
+    @property
+    def failure(self) -> str | None:
+        return self.log.failure
 
     # --- one sample -----------------------------------------------------------------------------
-    def step(self, state: VehicleState):
-        """(messages, setpoint) answering this sample."""
-        self.record.samples += 1
-        t = state.t
+    def step(self, state: VehicleState) -> Answer:
+        """The answer to this sample."""
+        self.log.samples += 1
+        if not self.log.events:
+            self._enter(Phase.PREPARE, state.t)
         out: list = []
-        st = self.link.status
         phase = self.phase
-        if phase == Phase.PREPARE:
-            if not self.record.events:
-                self._enter(Phase.PREPARE, t)
-            value = st.params.get("MIS_TAKEOFF_ALT")
-            if value is not None and abs(value - self.start.z) < 1e-3:
-                self._enter(Phase.ARM, t)
-                self._issue(t, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-            elif t - self._sent_t >= RESEND_S:
-                out.append(self.link.param_set_message("MIS_TAKEOFF_ALT", self.start.z))
-                self._sent_t = t
-            elif self._timed_out(t, self.tol.phase_timeout_s):
-                self._fail(t, "MIS_TAKEOFF_ALT not set")
-        elif phase == Phase.ARM:
-            result = self._command_result(t, out)
-            if result == M.MAV_RESULT_ACCEPTED:
-                self._enter(Phase.TAKEOFF, t)
-                self._issue(t, M.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN, NAN)
-            elif result is not None:
-                self._fail(t, f"arming refused ({result})")
-        elif phase == Phase.TAKEOFF:
-            result = self._command_result(t, out)
-            if result == M.MAV_RESULT_ACCEPTED:
-                self._enter(Phase.SETTLE, t)
-            elif result is not None:
-                self._fail(t, f"take-off refused ({result})")
-        elif phase == Phase.SETTLE:
-            near = math.dist(state.position, self.start[:3]) < self.tol.settle_distance_m
-            if near and state.speed() < self.tol.settle_speed_mps:
-                self._settled_since = t if self._settled_since is None else self._settled_since
-                if t - self._settled_since >= self.tol.settle_time_s:
-                    self._enter(Phase.OFFBOARD, t)
-                    armed_flag = M.MAV_MODE_FLAG_SAFETY_ARMED if st.armed else 0
-                    self._issue(t, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | armed_flag,
-                                MainMode.OFFBOARD, 0)
-            else:
-                self._settled_since = None
-            if self.phase == Phase.SETTLE and self._timed_out(t, self.tol.settle_timeout_s):
-                self._fail(t, "did not settle at the path start")
-        elif phase == Phase.OFFBOARD:
-            result = self._command_result(t, out)
-            if result == M.MAV_RESULT_ACCEPTED:
-                self._enter(Phase.FOLLOW, t)
-                try:
-                    self.follower.reset(state)
-                except FollowerError as why:
-                    self._fail(t, str(why))
-            elif result is not None:
-                self._fail(t, f"OFFBOARD refused ({result})")
-        if self.phase == Phase.FOLLOW:
-            setpoint = self._follow(state, out)
-            if setpoint is not None:
-                return out, setpoint
-        if self.phase == Phase.LAND:
-            result = self._command_result(t, out)
-            if result is not None and result != M.MAV_RESULT_ACCEPTED:
-                self._issue(t, M.MAV_CMD_NAV_LAND, 0, 0, 0, NAN, NAN, NAN, NAN)
-            if st.landed_state == M.MAV_LANDED_STATE_ON_GROUND and self._command is None:
-                self._enter(Phase.DISARM, t)
-                self._issue(t, M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
-            elif self._timed_out(t, self.tol.land_timeout_s):
-                self._fail(t, "did not land")
-        if self.phase == Phase.DISARM:
-            result = self._command_result(t, out)
-            if result == M.MAV_RESULT_ACCEPTED:
-                self._enter(Phase.DONE, t)
-            elif result is not None:
-                self._fail(t, f"disarm refused ({result})")
-        return out, self._hold_setpoint(state)
+        answer = self._handlers[phase](state, out)
+        while answer is None and self.phase != phase and self.phase in IMMEDIATE:
+            phase = self.phase
+            answer = self._handlers[phase](state, out)
+        if answer is None:
+            answer = Answer(out, self._hold_setpoint(state))
+        if self.finished and not answer.last:  # the flight's last answer leaves lockstep
+            answer = Answer(answer.messages, answer.setpoint, True)
+        return answer
 
-    def _follow(self, state: VehicleState, out: list):
-        rec = self.record
+    def fail(self, t: float, why: str) -> None:
+        """End the flight as failed (before the follower took over, or by the launcher's limits)."""
+        log.error("flight failed in %s: %s", self.phase.value, why)
+        self.log.failure = f"{self.phase.value}: {why}"
+        self._enter(Phase.FAILED, t)
+
+    # --- phases (each returns the Answer, or None for "hold, and go on to an immediate phase") -----
+    def _prepare(self, state: VehicleState, out: list) -> Answer | None:
+        t = state.t
+        value = self.link.status.params.get("MIS_TAKEOFF_ALT")
+        if value is not None and abs(value - self.start.z) < 1e-3:
+            self._enter(Phase.ARM, t)
+            self.commands.issue(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        elif t - self._param_sent_t >= RESEND_S:
+            out.append(self.link.param_set_message("MIS_TAKEOFF_ALT", self.start.z))
+            self._param_sent_t = t
+        elif t - self._phase_t > self.tol.phase_timeout_s:
+            self.fail(t, "MIS_TAKEOFF_ALT not set")
+        return None
+
+    def _arm(self, state: VehicleState, out: list) -> Answer | None:
+        result = self.commands.result(state.t, out)
+        if result == M.MAV_RESULT_ACCEPTED:
+            self._enter(Phase.TAKEOFF, state.t)
+            self.commands.issue(M.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN, NAN)
+        elif result is not None:
+            self.fail(state.t, f"arming refused ({result})")
+        return None
+
+    def _takeoff(self, state: VehicleState, out: list) -> Answer | None:
+        result = self.commands.result(state.t, out)
+        if result == M.MAV_RESULT_ACCEPTED:
+            self._enter(Phase.SETTLE, state.t)
+        elif result is not None:
+            self.fail(state.t, f"take-off refused ({result})")
+        return None
+
+    def _settle(self, state: VehicleState, out: list) -> Answer | None:
+        t, tol = state.t, self.tol
+        near = math.dist(state.position, self.start[:3]) < tol.settle_distance_m
+        if near and state.speed() < tol.settle_speed_mps:
+            self._settled_since = t if self._settled_since is None else self._settled_since
+            if t - self._settled_since >= tol.settle_time_s:
+                self._enter(Phase.OFFBOARD, t)
+                armed_flag = M.MAV_MODE_FLAG_SAFETY_ARMED if self.link.status.armed else 0
+                self.commands.issue(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | armed_flag,
+                                    MainMode.OFFBOARD, 0)
+                return None
+        else:
+            self._settled_since = None
+        if t - self._phase_t > tol.settle_timeout_s:
+            self.fail(t, "did not settle at the path start")
+        return None
+
+    def _offboard(self, state: VehicleState, out: list) -> Answer | None:
+        result = self.commands.result(state.t, out)
+        if result == M.MAV_RESULT_ACCEPTED:
+            self._enter(Phase.FOLLOW, state.t)
+            try:
+                self.follow.reset(state)
+            except FollowerFault as fault:
+                return self._give_up(state, out, str(fault))
+        elif result is not None:
+            self.fail(state.t, f"OFFBOARD refused ({result})")
+        return None
+
+    def _follow(self, state: VehicleState, out: list) -> Answer | None:
         try:
-            t0 = time.perf_counter_ns()
-            setpoint = self.follower.update(state)
-            rec.compute_ns.append(time.perf_counter_ns() - t0)
-        except FollowerError as why:
-            self._fail(state.t, str(why))
-            self._begin_landing(state, out, failed=True)
-            return None
-        gamma = self.follower.gamma
-        while gamma >= self.path.gamma_start + (len(rec.lap_times) + 1) * self.lap_gamma - 1e-12:
-            rec.lap_times.append(state.t)
-        if gamma >= self.stop_gamma:
-            self._begin_landing(state, out)
-        return setpoint
-
-    def _begin_landing(self, state: VehicleState, out: list, failed: bool = False) -> None:
-        self._hold = PositionYaw(state.x, state.y, state.z, state.psi)
-        if not failed:
+            setpoint = self.follow(state)
+        except FollowerFault as fault:
+            return self._give_up(state, out, str(fault))
+        if self.follower.gamma >= self.stop_gamma:
+            self._hold = PositionYaw(state.x, state.y, state.z, state.psi)
             self._enter(Phase.LAND, state.t)
-        self._issue(state.t, M.MAV_CMD_NAV_LAND, 0, 0, 0, NAN, NAN, NAN, NAN)
-        self._command_result(state.t, out)
-        if failed:  # keep landing even though the flight failed
-            self.phase = Phase.LAND
+            self.commands.issue(*LAND_COMMAND)
+            self.commands.result(state.t, out)
+        return Answer(out, setpoint)
+
+    def _land(self, state: VehicleState, out: list) -> Answer | None:
+        result = self.commands.result(state.t, out)
+        if result is not None and result != M.MAV_RESULT_ACCEPTED:
+            self.commands.issue(*LAND_COMMAND)
+        if self.link.status.landed_state == M.MAV_LANDED_STATE_ON_GROUND and not self.commands.pending:
+            self._enter(Phase.DISARM, state.t)
+            self.commands.issue(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+        elif state.t - self._phase_t > self.tol.land_timeout_s:
+            self.fail(state.t, "did not land")
+        return None
+
+    def _disarm(self, state: VehicleState, out: list) -> Answer | None:
+        result = self.commands.result(state.t, out)
+        if result == M.MAV_RESULT_ACCEPTED:
+            self._enter(Phase.DONE, state.t)
+        elif result is not None:
+            self.fail(state.t, f"disarm refused ({result})")
+        return None
+
+    def _failsafe(self, state: VehicleState, out: list) -> Answer:
+        """Not answering any more: watch the autopilot's failsafe put the vehicle down."""
+        st = self.link.status
+        if not st.armed and st.landed_state == M.MAV_LANDED_STATE_ON_GROUND:
+            self._enter(Phase.FAILED, state.t)
+        elif state.t - self._phase_t > self.tol.land_timeout_s:
+            log.error("the vehicle did not come down within %g s of the failsafe", self.tol.land_timeout_s)
+            self._enter(Phase.FAILED, state.t)
+        return Answer([], None)
+
+    def _hold_here(self, state: VehicleState, out: list) -> Answer | None:
+        return None
+
+    # --- helpers --------------------------------------------------------------------------------
+    def _enter(self, phase: Phase, t: float) -> None:
+        log.info("t=%7.3f s  %s", t, phase.value)
+        self.phase = phase
+        self._phase_t = t
+        self.log.events.setdefault(phase.value, t)
+
+    def _give_up(self, state: VehicleState, out: list, why: str) -> Answer:
+        """The follower failed: say so, hold here in the last answer, leave lockstep (module doc)."""
+        log.error("follower fault at t=%.3f s: %s", state.t, why)
+        self.log.failure = f"{self.phase.value}: {why}"
+        out.extend(self.link.statustext_messages(M.MAV_SEVERITY_CRITICAL, f"Guidance: {why}"))
+        self._hold = PositionYaw(state.x, state.y, state.z, state.psi)
+        self._enter(Phase.FAILSAFE, state.t)
+        return Answer(out, self._hold, last=True)
 
     def _hold_setpoint(self, state: VehicleState) -> PositionYaw:
-        if self.phase in (Phase.LAND, Phase.DISARM, Phase.DONE, Phase.FAILED):
+        if self.phase in (Phase.LAND, Phase.DISARM, Phase.DONE, Phase.FAILED, Phase.FAILSAFE):
             if self._hold is None:
                 self._hold = PositionYaw(state.x, state.y, state.z, state.psi)
             return self._hold
@@ -252,15 +314,20 @@ class AirborneRun:
 
     The autopilot is re-initialised through MAVLink in the first answer: disarm and arm again (forced,
     in the air), which resets its integrators, and OFFBOARD; the follower's first setpoint closes the
-    same batch, so everything takes effect at the run's first control tick."""
+    same batch, so everything takes effect at the run's first control tick.  A follower fault ends the
+    run with a hold where the vehicle is (the campaign resets it for the next run)."""
 
-    def __init__(self, link: OffboardLink, follower: Follower, duration_s: float, lap_gamma: float):
+    REINIT = (M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE)
+
+    def __init__(self, link: OffboardLink, follower: Follower, duration_s: float, watchdog=None):
         self.link = link
         self.follower = follower
         self.path = follower.path
         self.duration = duration_s
-        self.lap_gamma = lap_gamma
-        self.record = FlightRecord()
+        self.laps = None
+        self.lap_gamma = self.path.lap_gamma
+        self.log = FlightLog()
+        self.follow = FollowStep(follower, self.lap_gamma, watchdog)
         self.t0: float | None = None
         self.phase = Phase.PREPARE
         self._hold: PositionYaw | None = None
@@ -269,55 +336,54 @@ class AirborneRun:
     def finished(self) -> bool:
         return self.phase in (Phase.DONE, Phase.FAILED)
 
-    def step(self, state: VehicleState):
-        rec = self.record
-        rec.samples += 1
+    def step(self, state: VehicleState) -> Answer:
+        self.log.samples += 1
         t = state.t
         out: list = []
-        st = self.link.status
         if self.t0 is None:
-            self.t0 = t
-            rec.events["reinit"] = t
-            for command in (M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE):
-                st.acks.pop(command, None)
-            force = 21196
-            out += [self.link.command_message(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, force),
-                    self.link.command_message(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, force),
-                    self.link.command_message(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-                                              | M.MAV_MODE_FLAG_SAFETY_ARMED, MainMode.OFFBOARD, 0)]
-            try:
-                self.follower.reset(state)
-            except FollowerError as why:
-                return self._fail(state, out, str(why))
-            rec.events["follow"] = t
-            self.phase = Phase.FOLLOW
-        elif self.phase == Phase.FOLLOW and t - self.t0 > 1.0:
-            refused = [c for c in (M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE)
-                       if st.acks.get(c) != M.MAV_RESULT_ACCEPTED]
+            return self._take_over(state, out)
+        if self.phase == Phase.FOLLOW and t - self.t0 > 1.0:
+            refused = [c for c in self.REINIT if self.link.status.acks.get(c) != M.MAV_RESULT_ACCEPTED]
             if refused:
                 return self._fail(state, out, f"re-initialisation not acknowledged: commands {refused}")
         if self.phase != Phase.FOLLOW:
-            return out, self._hold_setpoint(state)
+            return Answer(out, self._hold_setpoint(state))
         if t - self.t0 >= self.duration - 1e-9:
-            rec.events["done"] = t
+            self.log.events["done"] = t
             self.phase = Phase.DONE
-            return out, self._hold_setpoint(state)
-        try:
-            t_start = time.perf_counter_ns()
-            setpoint = self.follower.update(state)
-            rec.compute_ns.append(time.perf_counter_ns() - t_start)
-        except FollowerError as why:
-            return self._fail(state, out, str(why))
-        while self.follower.gamma >= self.path.gamma_start + (len(rec.lap_times) + 1) * self.lap_gamma - 1e-12:
-            rec.lap_times.append(t)
-        return out, setpoint
+            return Answer(out, self._hold_setpoint(state))
+        return self._follow(state, out)
 
-    def _fail(self, state: VehicleState, out: list, why: str):
+    def _take_over(self, state: VehicleState, out: list) -> Answer:
+        t = state.t
+        self.t0 = t
+        self.log.events["reinit"] = t
+        for command in self.REINIT:
+            self.link.status.acks.pop(command, None)
+        out += [self.link.command_message(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, FORCE_ARM_MAGIC),
+                self.link.command_message(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, FORCE_ARM_MAGIC),
+                self.link.command_message(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                                          | M.MAV_MODE_FLAG_SAFETY_ARMED, MainMode.OFFBOARD, 0)]
+        try:
+            self.follow.reset(state)
+        except FollowerFault as fault:
+            return self._fail(state, out, str(fault))
+        self.log.events["follow"] = t
+        self.phase = Phase.FOLLOW
+        return self._follow(state, out)
+
+    def _follow(self, state: VehicleState, out: list) -> Answer:
+        try:
+            return Answer(out, self.follow(state))
+        except FollowerFault as fault:
+            return self._fail(state, out, str(fault))
+
+    def _fail(self, state: VehicleState, out: list, why: str) -> Answer:
         log.error("run failed: %s", why)
-        self.record.failure = why
-        self.record.events.setdefault("failed", state.t)
+        self.log.failure = why
+        self.log.events.setdefault("failed", state.t)
         self.phase = Phase.FAILED
-        return out, self._hold_setpoint(state)
+        return Answer(out, self._hold_setpoint(state))
 
     def _hold_setpoint(self, state: VehicleState) -> PositionYaw:
         if self._hold is None:
@@ -325,26 +391,16 @@ class AirborneRun:
         return self._hold
 
 
-def flight_document(plan, path_name: str, laps: float | None, rate_hz: float, lockstep: bool,
-                    params: dict) -> dict:
-    """The flight record as JSON for the metrics: follower, settings, events, compute time."""
-    f, rec = plan.follower, plan.record
-    return {
-        "follower": f.name,
-        "path": path_name,
-        "laps": laps,
-        "duration_s": getattr(plan, "duration", None),
-        "rate_hz": rate_hz,
-        "lockstep": lockstep,
-        "params": {k: v for k, v in params.items() if isinstance(v, (int, float, str, bool))},
-        "variants": f.variants(),
-        "phase": plan.phase.value,
-        "failure": rec.failure,
-        "events": rec.events,
-        "lap_times": rec.lap_times,
-        "samples": rec.samples,
-        "compute": rec.compute_summary(),
-        "path_spec": plan.path.describe(),
-        "lap_gamma": plan.lap_gamma,
-        "gamma_final": f.gamma if math.isfinite(f.gamma) else None,
-    }
+def flight_record(plan: PathFlight | AirborneRun, follower_ref: str, path_ref: str, rate_hz: float,
+                  lockstep: bool) -> FlightRecord:
+    """The typed flight record of a flight or a campaign run (quadpath_interfaces.flight_record)."""
+    f = plan.follower
+    gamma = f.gamma
+    return FlightRecord(
+        follower=follower_ref, path=path_ref, path_spec=plan.path.spec(), lap_gamma=plan.lap_gamma,
+        rate_hz=rate_hz, lockstep=lockstep, phase=plan.phase.value, laps=plan.laps,
+        duration_s=getattr(plan, "duration", None), failure=plan.log.failure, params=dict(f.params),
+        variants=f.variants(), events=dict(plan.log.events), lap_times=list(plan.follow.lap_times),
+        samples=plan.log.samples, compute=ComputeSummary.of(plan.follow.compute_ns),
+        gamma_final=gamma if isinstance(gamma, (int, float)) and math.isfinite(gamma) else None,
+        follower_output=f.output.value)

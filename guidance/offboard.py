@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 
 from quadpath_interfaces.actuator_controls import to_controls
 from quadpath_interfaces.frames import quaternion_to_euler
-from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, COMP_ONBOARD, UdpEndpoint, mavlink
+from quadpath_interfaces.mavlink import (CMD_LOCKSTEP_CLIENT, COMP_ONBOARD, LOOPBACK, UdpEndpoint, mavlink,
+                                         statustext_messages)
 from quadpath_interfaces.px4 import FlightMode, decode_custom_mode
 from quadpath_interfaces.records import PositionYaw, ThrustTorque, VehicleState, VelocityAltitudeYaw
 
@@ -62,16 +63,19 @@ def state_from_odometry(msg) -> VehicleState:
 
 
 class OffboardLink:
-    def __init__(self, bind_port: int, autopilot_port: int, target_system: int = 1, system_id: int = 1,
+    def __init__(self, bind_port: int, autopilot_port: int | None, target_system: int = 1, system_id: int = 1,
                  airframe=None):
-        self.endpoint = UdpEndpoint(("127.0.0.1", bind_port), ("127.0.0.1", autopilot_port), system_id,
-                                    COMP_ONBOARD, latch=False, name="offboard")
+        """``autopilot_port`` None: learn it from the autopilot's first datagram (as MAVSDK's udpin://)."""
+        remote = None if autopilot_port is None else (LOOPBACK, autopilot_port)
+        self.endpoint = UdpEndpoint((LOOPBACK, bind_port), remote, system_id, COMP_ONBOARD,
+                                    latch=autopilot_port is None, name="offboard")
         self.target = (target_system, M.MAV_COMP_ID_AUTOPILOT1)
         self.status = VehicleStatus()
         self.airframe = airframe
         self.lockstep = False
         self._inbox: deque = deque()
         self._last_heartbeat_t = -math.inf
+        self._texts_sent = 0
 
     # --- receiving ------------------------------------------------------------------------------
     def _read(self) -> None:
@@ -203,6 +207,11 @@ class OffboardLink:
     def param_set_message(self, name: str, value: float):
         return M.MAVLink_param_set_message(*self.target, name.encode(), float(value), M.MAV_PARAM_TYPE_REAL32)
 
+    def statustext_messages(self, severity: int, text: str) -> list:
+        """A STATUSTEXT for the pilot (the autopilot forwards it to its ground-station links)."""
+        self._texts_sent += 1
+        return statustext_messages(severity, text, self._texts_sent)
+
     def setpoint_message(self, stamp_us: int, setpoint):
         if isinstance(setpoint, ThrustTorque):
             return M.MAVLink_set_actuator_control_target_message(stamp_us, 0, *self.target,
@@ -228,6 +237,16 @@ class OffboardLink:
             self._last_heartbeat_t = state.t
         out.append(self.setpoint_message(stamp_us, setpoint))
         self.endpoint.send_all(out, max_datagram=65000)
+
+    def reply(self, state: VehicleState, messages: list, setpoint, last: bool = False) -> None:
+        """Answer a sample (``setpoint`` None: send ``messages`` alone, answering nothing)."""
+        if setpoint is None:
+            if messages:
+                self.endpoint.send_all(messages, max_datagram=65000)
+        elif last:
+            self.leave_lockstep(state, messages, setpoint)
+        else:
+            self.answer(state, messages, setpoint)
 
     def leave_lockstep(self, state: VehicleState, messages: list, setpoint) -> None:
         """The last answer: in lockstep it carries the unregistration, applied at its due tick."""

@@ -1,6 +1,7 @@
-"""The paths the guidance can fly, by command-line name.
+"""The course the guidance flies, by command-line reference.
 
-* ``helix``: the survey's eq. (44), A = 3 m, for the requested laps (plus a run-out for the VTP).
+* a registered path or ``module:callable`` (``guidance.registry``), built from its parameters and
+  extended to the laps flown (``Path.for_laps``);
 * ``mission``: the mission stored in the autopilot, downloaded over MAVLink (MISSION_REQUEST_LIST ...),
   as a polyline through its NAV_WAYPOINT items.  Take-off and landing are the flight plan's, so those
   items only say where the path begins: above the NAV_TAKEOFF item's position (where the vehicle
@@ -13,7 +14,8 @@ import logging
 import math
 import time
 
-from guidance.paths import Helix, Polyline
+from guidance.paths import Path, Polyline
+from guidance.registry import MISSION, build_path
 from quadpath_interfaces.frames import flip
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import mavlink
@@ -21,25 +23,20 @@ from quadpath_interfaces.mavlink import mavlink
 log = logging.getLogger(__name__)
 M = mavlink
 
-PATHS = ("helix", "mission")
-RUN_OUT_RAD = 1.0  # path beyond the last lap, so the look-ahead always has somewhere to aim
-RUN_OUT_M = 2.0  # the same past a mission's last waypoint
 REQUEST_WAIT_S = 0.3  # wall s for an answer before a download request goes again
 SAME_POINT_M = 0.01
 
 
-def build_path(name: str, laps: float, link):
-    """(path, γ per lap)."""
-    if name == "helix":
-        return Helix(gamma_end=2.0 * math.pi * laps + RUN_OUT_RAD), 2.0 * math.pi
-    if name == "mission":
+def build_course(ref: str, params: dict, laps: float, link) -> Path:
+    """The course for ``laps`` laps of the path ``ref`` (the mission: downloaded over ``link``)."""
+    if ref == MISSION:
+        if params:
+            raise ValueError(f"the mission path takes no parameters (given: {', '.join(params)})")
         if laps > 1.0:
             raise ValueError("a mission is flown once: --laps must be at most 1")
         home = _home(link, timeout_s=10.0)
-        waypoints = mission_polyline(download_mission(link), home)
-        path = Polyline(waypoints, extension_m=RUN_OUT_M)
-        return path, path.gamma_end - RUN_OUT_M
-    raise ValueError(f"unknown path {name!r} ({', '.join(PATHS)})")
+        return Polyline(mission_polyline(download_mission(link), home)).for_laps(laps)
+    return build_path(ref, params).for_laps(laps)
 
 
 def download_mission(link, timeout_s: float = 10.0) -> list:

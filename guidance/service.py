@@ -15,11 +15,13 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 from pathlib import Path
 
-from guidance.flight_plan import AirborneRun, flight_document
-from guidance.followers import follower_params, make_follower
+from guidance.flight_plan import AirborneRun, flight_record
 from guidance.paths import path_from_description
+from guidance.registry import follower_class
+from guidance.watchdog import CallWatchdog
 from quadpath_interfaces.bus import guidance_run_key, guidance_status_key, reply_json
 from quadpath_interfaces.records import PositionYaw
 
@@ -27,12 +29,12 @@ log = logging.getLogger(__name__)
 
 
 class GuidanceService:
-    def __init__(self, link, session, vehicle: str, airframe, params_file):
+    def __init__(self, link, session, vehicle: str, airframe, follower_timeout_s: float = 1.0):
         self.link = link
         self.airframe = airframe
-        self.params_file = params_file
         self.queryable = session.declare_queryable(guidance_run_key(vehicle))
         self.status_pub = session.declare_publisher(guidance_status_key(vehicle))
+        self.watchdog = CallWatchdog(follower_timeout_s, self._hung)
         self.run: AirborneRun | None = None
         self._run_doc: dict | None = None
         self._hold: PositionYaw | None = None
@@ -49,7 +51,7 @@ class GuidanceService:
             if state is None:
                 continue
             if self.run is not None:
-                messages, setpoint = self.run.step(state)
+                messages, setpoint, _ = self.run.step(state)
                 if self.run.finished and self._run_doc is not None:
                     self._write_record()
             else:
@@ -60,11 +62,20 @@ class GuidanceService:
             self.link.answer(state, messages, setpoint)
             if state.t >= self._next_status:
                 self._next_status = state.t + 0.1
-                extra = self.run.follower.status() if self.run is not None else {}
-                phase = self.run.phase.value if self.run is not None else "idle"
-                self.status_pub.put(json.dumps({"t": state.t, "phase": phase, **extra}))
+                self._publish_status(state.t)
         if self.run is not None and self._run_doc is not None:
             self._write_record()
+        self.watchdog.close()
+
+    def _publish_status(self, t: float) -> None:
+        extra, phase = {}, "idle"
+        if self.run is not None:
+            phase = self.run.phase.value
+            try:
+                extra = self.run.follower.status().to_dict()
+            except Exception:  # a plugin's status() feeds the display only
+                extra = {}
+        self.status_pub.put(json.dumps({"t": t, "phase": phase, **extra}))
 
     def _take_requests(self) -> None:
         while (query := self.queryable.try_recv()) is not None:
@@ -78,26 +89,35 @@ class GuidanceService:
     def _start(self, request: dict) -> dict:
         if self.run is not None and self._run_doc is not None:
             self._write_record()  # the previous run was cut short by the campaign
-        name = request["follower"]
-        params = follower_params(name, self.params_file, request.get("params"))
+        ref = request["follower"]
+        given = dict(request.get("params") or {})
+        if request.get("rate_hz"):
+            given["rate_hz"] = float(request["rate_hz"])
         path = path_from_description(request["path"])
-        follower = make_follower(name, path, params, self.airframe)
-        rate = float(request.get("rate_hz") or params.get("rate_hz") or follower.default_rate_hz)
+        follower = follower_class(ref)(path, given, self.airframe)
         duration = float(request["duration_s"])
-        self.link.register_lockstep(int(round(1e6 / rate)))  # this run's sample interval
-        self.run = AirborneRun(self.link, follower, duration, path.lap_gamma)
+        self.link.register_lockstep(int(round(1e6 / follower.rate_hz)))  # this run's sample interval
+        self.run = AirborneRun(self.link, follower, duration, self.watchdog)
         self._hold = None
-        self._run_doc = {"record": request.get("record"), "params": params, "rate": rate,
-                         "path_name": path.name}
-        log.info("run: %s at %g Hz for %g s", name, rate, duration)
-        return {"follower": name, "rate_hz": rate, "duration_s": duration}
+        self._run_doc = {"record": request.get("record"), "follower": ref, "path": request.get("path_ref")
+                         or path.spec().name}
+        log.info("run: %s at %g Hz for %g s", ref, follower.rate_hz, duration)
+        return {"follower": ref, "rate_hz": follower.rate_hz, "duration_s": duration}
 
     def _write_record(self) -> None:
         doc, self._run_doc = self._run_doc, None
         if doc.get("record"):
-            out = flight_document(self.run, doc["path_name"], None, doc["rate"], True, doc["params"])
-            path = Path(doc["record"])
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp")
-            tmp.write_text(json.dumps(out, indent=2))
-            tmp.replace(path)  # the campaign waits for the file: it appears whole
+            record = flight_record(self.run, doc["follower"], doc["path"], self.run.follower.rate_hz, True)
+            record.write(Path(doc["record"]))  # atomic: the campaign waits for the file
+
+    def _hung(self, what: str, seconds: float) -> None:
+        """A run's follower never returned: record why and end the service (the campaign replaces
+        the stack, whose autopilot drops the silent client and fails safe)."""
+        if self.run is not None and self._run_doc is not None:
+            self.run.log.failure = f"{what} hung: no return within {self.watchdog.timeout_s:g} s"
+            try:
+                self._write_record()
+            except Exception:
+                log.exception("writing the hung run's record")
+        logging.shutdown()
+        os._exit(1)

@@ -35,6 +35,11 @@ def flip(x: float, y: float, z: float) -> tuple[float, float, float]:
     return x, -y, -z
 
 
+def flip_yaw(yaw: float) -> float:
+    """A heading NED <-> paper frame (its own inverse): ψ_paper = −yaw_NED."""
+    return -yaw
+
+
 def flip_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
     """ZYX Euler angles NED/FRD <-> paper frames (its own inverse)."""
     return roll, -pitch, -yaw

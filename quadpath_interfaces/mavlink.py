@@ -28,6 +28,22 @@ MAX_DATAGRAMS_PER_READ = 64  # per receive call; a flood must not keep a program
 #: a setpoint carrying the sample's timestamp before the autopilot passes the tick it is due at.
 CMD_LOCKSTEP_CLIENT = mavlink.MAV_CMD_USER_1
 
+#: MAV_CMD_COMPONENT_ARM_DISARM param2 that forces arming or disarming (PX4 and ArduPilot)
+FORCE_ARM_MAGIC = 21196
+
+STATUSTEXT_CHUNK = 50  # characters of STATUSTEXT.text; longer texts travel in chunks (MAVLink 2 id, chunk_seq)
+
+
+def statustext_messages(severity: int, text: str, text_id: int) -> list:
+    """STATUSTEXT messages for ``text``: one if it fits, else chunks sharing a non-zero ``text_id``."""
+    data = text.encode("utf-8", errors="replace")
+    if len(data) <= STATUSTEXT_CHUNK:
+        return [mavlink.MAVLink_statustext_message(severity, data, 0, 0)]
+    chunks = [data[i:i + STATUSTEXT_CHUNK] for i in range(0, len(data), STATUSTEXT_CHUNK)][:256]
+    text_id = (text_id - 1) % 65535 + 1  # never 0: 0 means "not chunked"
+    return [mavlink.MAVLink_statustext_message(severity, c, text_id, i) for i, c in enumerate(chunks)]
+
+
 #: Component ids used by quadpath's programs.
 COMP_AUTOPILOT = mavlink.MAV_COMP_ID_AUTOPILOT1  # 1, what MAVSDK calls "has_autopilot"
 COMP_SIMULATOR = 200  # as PX4's Gazebo plugin

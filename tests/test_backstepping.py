@@ -219,7 +219,7 @@ def _kinematic_run(params, seconds):
     so only the timing law moves γ: the follower's own double integration of γ̈ is what is tested."""
     follower = Backstepping(Helix(), params, AIRFRAME)
     follower.reset(on_path_state(follower.path, 0.0, 0.0))
-    t, gamma, gamma_dot, gamma_ddot = 0.0, follower.gamma, follower.status()["gamma_dot"], 0.0
+    t, gamma, gamma_dot, gamma_ddot = 0.0, follower.gamma, follower.status().extra["gamma_dot"], 0.0
     log = []
     k = 0
     while t < seconds:
@@ -271,7 +271,7 @@ def test_tracks_the_true_helix_not_its_mirror():
     # T_d = m ‖g u₃ − p″_d γ̇²‖: gravity and the centripetal A γ̇² (eq. 11)
     assert st["thrust_d_n"] == pytest.approx(m * math.hypot(g, 3.0 * GAMMA_DOT_D ** 2), rel=1e-12)
     mirror, _ = first_output({"path_frame": "printed"})
-    assert mirror.status()["distance_m"] == pytest.approx(6.0, rel=1e-12)  # (3, 0, 3) vs (3, 0, −3)
+    assert mirror.status().distance_m == pytest.approx(6.0, rel=1e-12)  # (3, 0, 3) vs (3, 0, −3)
 
 
 def test_torques_come_back_in_the_survey_body_frame():
@@ -329,17 +329,18 @@ def test_printed_yaw_feedforward_adds_the_yaw_part_of_eq16_again():
     assert outputs[PRINTED][:3] == outputs[CONSISTENT][:3]  # thrust, roll and pitch untouched
 
 
-def test_update_cost():
-    follower = Backstepping(Helix(), {}, AIRFRAME)
-    state = on_path_state(follower.path, 0.0, GAMMA_DOT_D, offset=(0.01, -0.02, 0.01))
-    state = state._replace(p=0.01, q=-0.02, r=0.1)
-    follower.reset(state)
-    n = 2000
-    start = time.perf_counter()
-    for k in range(n):
-        follower.update(state._replace(t=k * 0.004))
-    per_call_us = (time.perf_counter() - start) / n * 1e6
-    assert per_call_us < 300.0, f"update() takes {per_call_us:.0f} µs"
+def test_update_is_plain_float_and_repeatable():
+    """The law runs in plain floats (its cost per call is measured by `quadpath bench`, not here) and
+    two followers fed the same states give the same outputs, bit for bit."""
+    runs = []
+    for _ in range(2):
+        follower = Backstepping(Helix(), {}, AIRFRAME)
+        state = on_path_state(follower.path, 0.0, GAMMA_DOT_D, offset=(0.01, -0.02, 0.01))
+        state = state._replace(p=0.01, q=-0.02, r=0.1)
+        follower.reset(state)
+        runs.append([follower.update(state._replace(t=k * 0.004)) for k in range(500)])
+    assert runs[0] == runs[1]
+    assert all(type(v) is float and math.isfinite(v) for out in runs[0] for v in out)
 
 
 # --- closed loop on the plant (sitl.dynamics + inverse eq. 7), 2 laps from hover at the start -----

@@ -222,7 +222,7 @@ def test_refuses_bad_input(monkeypatch):
     import guidance.followers.feedback_linearisation as fl_module
 
     without_k21 = {k: v for k, v in follower_params("feedback-linearisation").items() if k != "k21"}
-    monkeypatch.setattr(fl_module, "follower_params", lambda section: without_k21)
+    monkeypatch.setattr(fl_module.FeedbackLinearisation, "defaults", classmethod(lambda cls: without_k21))
     with pytest.raises(FollowerError, match="k21"):
         FeedbackLinearisation(Helix(), {}, AF)
     monkeypatch.undo()
@@ -283,17 +283,17 @@ def test_variants_are_reported_and_default_to_the_consistent_readings():
     assert FeedbackLinearisation(Helix(), printed, AF).variants() == printed
 
 
-def test_update_is_fast():
-    fl = FeedbackLinearisation(Helix(), {}, AF)
+def test_update_is_plain_float_and_repeatable():
+    """Plain floats (the cost per call is `quadpath bench`'s to measure), the same outputs for the same
+    states, bit for bit."""
     s = _state(y=0.01, u=0.5, v=0.01, w=0.02, p=0.01, q=0.02, r=0.16, phi=0.05, theta=-0.02)
-    fl.reset(s)
-    n = 2000
-    seq = [s._replace(t=0.004 * k) for k in range(n)]
-    t0 = time.perf_counter()
-    for st in seq:
-        fl.update(st)
-    per_call_us = (time.perf_counter() - t0) / n * 1e6
-    assert per_call_us < 300.0  # ~36 µs measured
+    runs = []
+    for _ in range(2):
+        fl = FeedbackLinearisation(Helix(), {}, AF)
+        fl.reset(s)
+        runs.append([fl.update(s._replace(t=0.004 * k)) for k in range(500)])
+    assert runs[0] == runs[1]
+    assert all(type(v) is float and math.isfinite(v) for out in runs[0] for v in out)
 
 
 # --- closed loop on the plant (eqs. 1–7, 76 ms motor lag, gyroscopic torque) ---------------------

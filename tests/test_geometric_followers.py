@@ -32,7 +32,7 @@ def test_nlgl_vtp_is_at_distance_L_ahead_on_the_path():
     f = follower("nlgl")
     p = (3.05, 0.02, 3.01)
     sp = f.update(state(*p, psi=math.pi / 2))
-    g = f.status()["gamma_vtp"]
+    g = f.status().gamma_vtp
     vtp = f.path.point(g)
     assert math.dist(p, vtp) == pytest.approx(L, abs=1e-9)
     assert g > f.gamma  # ahead of the closest point
@@ -47,9 +47,9 @@ def test_carrot_vtp_is_delta_along_the_arc():
     f = follower("carrot")
     p = (3.05, 0.02, 3.01)
     sp = f.update(state(*p, psi=math.pi / 2))
-    arc = f.path.arc_length(f.gamma, f.status()["gamma_vtp"])
+    arc = f.path.arc_length(f.gamma, f.status().gamma_vtp)
     assert arc == pytest.approx(L, abs=1e-12)
-    vtp = f.path.point(f.status()["gamma_vtp"])
+    vtp = f.path.point(f.status().gamma_vtp)
     d = math.dist(p, vtp)
     assert sp.u == pytest.approx(V * math.hypot(vtp[0] - p[0], vtp[1] - p[1]) / d)  # line 8: ≤ V
     assert sp.u <= V
@@ -81,7 +81,7 @@ def test_nlgl_far_from_the_path_aims_at_the_closest_point():
     f = follower("nlgl")
     p = (6.0, 0.0, 3.0)  # 3 m from the start of the helix, farther than L
     sp = f.update(state(*p, psi=math.pi))
-    assert f.status()["gamma_vtp"] == f.gamma == pytest.approx(0.0, abs=1e-9)
+    assert f.status().gamma_vtp == f.gamma == pytest.approx(0.0, abs=1e-9)
     assert sp.yaw == pytest.approx(math.pi)  # straight back to (3, 0, 3)
     assert sp.u == pytest.approx(V * 3.0 / L)  # line 11 as printed: faster the farther it is
 
@@ -90,7 +90,7 @@ def test_carrot_far_from_the_path_still_chases_delta_ahead():
     f = follower("carrot")
     p = (6.0, 0.0, 3.0)
     sp = f.update(state(*p, psi=math.pi))
-    assert f.path.arc_length(f.gamma, f.status()["gamma_vtp"]) == pytest.approx(L)
+    assert f.path.arc_length(f.gamma, f.status().gamma_vtp) == pytest.approx(L)
     assert 0.0 < sp.u <= V
 
 
@@ -107,7 +107,7 @@ def test_followers_work_on_a_polyline():
     f = make_follower("nlgl", path, follower_params("nlgl"))
     f.reset(state(0, 0, 3))
     sp = f.update(state(4.8, 0.1, 3.0))
-    vtp = path.point(f.status()["gamma_vtp"])
+    vtp = path.point(f.status().gamma_vtp)
     assert vtp[0] == pytest.approx(5.0) and vtp[1] > 0.0  # around the corner
     assert math.dist((4.8, 0.1, 3.0), vtp) == pytest.approx(L, abs=1e-9)
     assert sp.yaw > 0.0

@@ -10,7 +10,10 @@ import sys
 import time
 from pathlib import Path
 
-from guidance.followers import FOLLOWERS
+from guidance.followers import FOLLOWERS, FollowerError
+from guidance.parameters import ParameterError, parse_assignment, read_params_file
+from guidance.registry import MISSION, follower_class
+from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
 from tools.flight import FlightConfig, fly, print_progress
 from tools.launch import Stack, StackPorts
 from tools.mission_file import load_mission
@@ -26,10 +29,10 @@ class Parser(argparse.ArgumentParser):
 
 
 def key_value(text: str) -> tuple[str, str]:
-    key, sep, value = text.partition("=")
-    if not sep or not key:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, not {text!r}")
-    return key.strip(), value.strip()
+    try:
+        return parse_assignment(text)
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def build_parser() -> Parser:
@@ -38,9 +41,18 @@ def build_parser() -> Parser:
     sub = ap.add_subparsers(dest="command", required=True, parser_class=Parser)
 
     f = sub.add_parser("fly", help="start sitl + autopilot + guidance, fly a path, print the metrics")
-    f.add_argument("--follower", choices=list(FOLLOWERS), default="nlgl")
-    f.add_argument("--path", choices=("helix", "mission"), default="helix")
-    f.add_argument("--laps", type=float, help="laps to fly (default 2 of a helix, 1 of a mission; metrics of the last)")
+    f.add_argument("--follower", default="nlgl", metavar="REF",
+                   help="a registered follower (quadpath list) or module:Class (default nlgl)")
+    f.add_argument("--path", default="helix", metavar="REF",
+                   help="a registered path (quadpath list), module:callable, or mission (default helix)")
+    f.add_argument("--laps", type=float,
+                   help="laps to fly (default 2 of a periodic path, 1 of an open one; metrics of the last)")
+    f.add_argument("--params", type=Path, metavar="FILE.toml",
+                   help="follower parameters (top-level keys, or [common] and a table named after the follower)")
+    f.add_argument("--path-set", type=key_value, action="append", default=[], metavar="KEY=VALUE",
+                   help="a path parameter, e.g. radius_m=4 (repeatable)")
+    f.add_argument("--waypoints", type=Path, metavar="FILE",
+                   help="with --path waypoints: the waypoint file (JSON or 'x y z' lines, paper frame)")
     f.add_argument("--mission", type=Path, metavar="FILE",
                    help="with --path mission: waypoints to upload first (JSON or 'north east down' lines)")
     f.add_argument("--wind", choices=("none", "paper"), default="none")
@@ -49,9 +61,11 @@ def build_parser() -> Parser:
     f.add_argument("--speed", type=float, default=1.0, help="real-time speed factor (with --realtime)")
     f.add_argument("--latency-ms", type=float, default=0.0, help="lockstep link latency, simulated ms")
     f.add_argument("--rate-hz", type=float, help="follower rate (default 50 Hz geometric, 250 Hz BS/FL)")
-    f.add_argument("--airframe", default="table5")
+    f.add_argument("--airframe", default=DEFAULT_AIRFRAME)
     f.add_argument("--set", type=key_value, action="append", default=[], metavar="KEY=VALUE",
-                   help="follower parameter or variant, e.g. lookahead_m=0.7 (repeatable)")
+                   help="follower parameter or variant, e.g. lookahead_m=0.7 (repeatable, after --params)")
+    f.add_argument("--follower-timeout", type=float, default=1.0, metavar="S",
+                   help="wall s a follower call may take before it counts as hung (default 1)")
     f.add_argument("--quiet-gcs", action="store_true", help="GCS link sends HEARTBEAT only")
     f.add_argument("--json", type=Path, help="write the metrics JSON here")
     f.add_argument("--out", type=Path, help="run folder (logs, truth log); default runs/fly-<follower>")
@@ -61,7 +75,7 @@ def build_parser() -> Parser:
     u.add_argument("--speed", type=float, default=1.0)
     u.add_argument("--wind", choices=("none", "paper"), default="none")
     u.add_argument("--seed", type=int, default=0)
-    u.add_argument("--airframe", default="table5")
+    u.add_argument("--airframe", default=DEFAULT_AIRFRAME)
     u.add_argument("--spawn", default="0,0,0", help="north,east,down of the vehicle at start")
     u.add_argument("--sim-port", type=int, default=4560)
     u.add_argument("--gcs", default="18570:14550", help="GCS link BIND:REMOTE")
@@ -69,6 +83,8 @@ def build_parser() -> Parser:
     u.add_argument("--endpoint", action="append", default=[], help="extra link BIND:REMOTE (repeatable)")
     u.add_argument("--zenoh-port", type=int, default=7447)
     u.add_argument("--out", type=Path, default=Path("runs/up"), help="log folder")
+
+    sub.add_parser("list", help="the followers and paths available (built-in and installed), with their parameters")
 
     b = sub.add_parser("bench", help="performance figures")
     b.add_argument("--json", type=Path, help="write the figures here")
@@ -92,6 +108,10 @@ def main(argv=None) -> int:
             return cmd_fly(args)
         if args.command == "up":
             return cmd_up(args)
+        if args.command == "list":
+            from tools.catalogue import print_catalogue
+
+            return print_catalogue()
         if args.command == "bench":
             from tools.bench import run_bench
 
@@ -107,25 +127,30 @@ def main(argv=None) -> int:
 
 
 def cmd_fly(args) -> int:
-    if args.laps is None:
-        args.laps = 1.0 if args.path == "mission" else 2.0
-    if args.laps <= 0 or args.speed <= 0:
-        print("quadpath fly: error: --laps and --speed must be positive", file=sys.stderr)
+    def misuse(message: str) -> int:
+        print(f"quadpath fly: error: {message}", file=sys.stderr)
         return 2
-    if (args.path == "mission") != (args.mission is not None):
-        print("quadpath fly: error: --path mission and --mission FILE go together", file=sys.stderr)
-        return 2
-    if args.mission is not None:
-        try:
-            load_mission(args.mission)
-        except ValueError as exc:
-            print(f"quadpath fly: error: {exc}", file=sys.stderr)
-            return 2
-    cfg = FlightConfig(follower=args.follower, path=args.path, laps=args.laps, wind=args.wind, seed=args.seed,
-                       lockstep=not args.realtime, speed=args.speed, latency_ms=args.latency_ms,
-                       airframe=args.airframe, rate_hz=args.rate_hz, follower_set=dict(args.set),
-                       gcs_streams=not args.quiet_gcs, mission=str(args.mission) if args.mission else None)
-    run_dir = args.out or Path("runs") / f"fly-{args.follower}"
+
+    if (args.path == MISSION) != (args.mission is not None):
+        return misuse("--path mission and --mission FILE go together")
+    path_set = dict(args.path_set)
+    if args.waypoints is not None:
+        if args.path != "waypoints":
+            return misuse("--waypoints FILE goes with --path waypoints")
+        path_set["waypoints"] = str(args.waypoints.resolve())
+    cfg = FlightConfig(follower=args.follower, path=args.path, laps=args.laps or 1.0, wind=args.wind,
+                       seed=args.seed, lockstep=not args.realtime, speed=args.speed, latency_ms=args.latency_ms,
+                       airframe=args.airframe, rate_hz=args.rate_hz,
+                       follower_params=str(args.params.resolve()) if args.params else None,
+                       follower_set=dict(args.set), path_set=path_set, gcs_streams=not args.quiet_gcs,
+                       mission=str(args.mission) if args.mission else None, follower_timeout_s=args.follower_timeout)
+    try:
+        check_flight(cfg, explicit_laps=args.laps)
+    except (ValueError, FollowerError) as exc:  # unknown names, parameters, refusals: before anything starts
+        return misuse(str(exc))
+    if cfg.laps <= 0 or cfg.speed <= 0 or cfg.follower_timeout_s <= 0:
+        return misuse("--laps, --speed and --follower-timeout must be positive")
+    run_dir = args.out or Path("runs") / f"fly-{cfg.follower.replace(':', '-')}"
     print(f"quadpath fly: {cfg.follower} on the {cfg.path}, {cfg.laps:g} laps, "
           f"{'lockstep' if cfg.lockstep else 'real time'}, wind {cfg.wind}, seed {cfg.seed} -> {run_dir}",
           file=sys.stderr, flush=True)
@@ -139,6 +164,27 @@ def cmd_fly(args) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(metrics, indent=2))
     return 0 if metrics.get("completed") else 1
+
+
+def check_flight(cfg: FlightConfig, explicit_laps: float | None) -> None:
+    """Everything the guidance will check, checked here first, so misuse costs no process: the
+    follower and path exist, their parameters are known and in range, the follower takes the path.
+    Fills the default laps (2 of a periodic path, 1 of an open one)."""
+    cls = follower_class(cfg.follower)
+    given = read_params_file(cfg.follower_params, cls.name) if cfg.follower_params else {}
+    given.update(cfg.follower_set)
+    if cfg.rate_hz:
+        given["rate_hz"] = cfg.rate_hz
+    cls.resolve_params(given)
+    if cfg.mission is not None:
+        load_mission(cfg.mission)  # a bad file fails before anything starts
+        cfg.laps = explicit_laps or 1.0
+        return
+    from guidance.registry import build_path
+
+    path = build_path(cfg.path, cfg.path_set)
+    cfg.laps = explicit_laps or (2.0 if path.periodic else 1.0)
+    cls(path.for_laps(cfg.laps), given, load_airframe(cfg.airframe))  # the follower's own refusals
 
 
 def _fmt(v, spec: str) -> str:

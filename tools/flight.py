@@ -10,11 +10,14 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from guidance.paths import Helix
+from guidance.paths import Path as CoursePath
+from guidance.registry import MISSION, build_path
 from tools.launch import Stack, StackPorts
 from tools.metrics import flight_metrics
 from tools.mission_file import load_mission, upload_mission
+from quadpath_interfaces.airframe import DEFAULT_AIRFRAME
 from quadpath_interfaces.bus import guidance_status_key, open_session
+from quadpath_interfaces.frames import flip, flip_yaw
 from quadpath_interfaces.geodesy import Home
 
 log = logging.getLogger(__name__)
@@ -22,35 +25,48 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class FlightConfig:
-    follower: str = "nlgl"
-    path: str = "helix"
+    follower: str = "nlgl"  # a registered name or module:Class
+    path: str = "helix"  # a registered name, module:callable or "mission"
     laps: float = 2.0
     wind: str = "none"
     seed: int = 0
     lockstep: bool = True
     speed: float = 1.0  # real-time speed factor (real-time mode only)
     latency_ms: float = 0.0  # lockstep link latency (QP_LINK_LAT_MS)
-    airframe: str = "table5"
+    airframe: str = DEFAULT_AIRFRAME
     rate_hz: float | None = None
+    follower_params: str | None = None  # a follower parameter file (TOML)
     follower_set: dict = field(default_factory=dict)  # follower parameter / variant overrides
+    path_set: dict = field(default_factory=dict)  # path parameters
     gcs_streams: bool = True
     spin_us: float = 200.0  # lockstep waits poll this long before sleeping (sitl, autopilot)
     mission: str | None = None  # mission file, uploaded over the GCS link before the guidance starts
-    max_sim_time_s: float = 900.0
+    max_sim_time_s: float | None = None  # default: from the course's length
     wall_timeout_s: float | None = None
+    follower_timeout_s: float = 1.0  # wall s a follower call may take before it counts as hung
+
+    def course(self) -> CoursePath | None:
+        """The course the guidance will fly (None for a mission: it is downloaded in flight)."""
+        if self.path == MISSION:
+            return None
+        return build_path(self.path, self.path_set).for_laps(self.laps)
 
     def spawn(self) -> tuple[tuple[float, float, float], float]:
         """Where the vehicle starts: on the ground below the path start, facing along the path
         (NED position, yaw deg).  A mission starts at home, below its path's start (guidance.path_choice)."""
-        if self.path == "helix":
-            h = Helix()
-            x, y, _ = h.point(h.gamma_start)
-            return (x, -y, 0.0), -math.degrees(h.heading(h.gamma_start))
-        return (0.0, 0.0, 0.0), 0.0
+        course = self.course()
+        if course is None:
+            return (0.0, 0.0, 0.0), 0.0
+        x, y, _ = course.point(course.gamma_start)
+        north, east, _ = flip(x, y, 0.0)
+        return (north, east, 0.0), math.degrees(flip_yaw(course.heading(course.gamma_start)))
 
 
 def expected_sim_time(cfg: FlightConfig) -> float:
-    return 60.0 + 45.0 * cfg.laps + 40.0
+    """Simulated s a flight should take: take-off and settling, the laps at ~0.45 m/s, landing."""
+    course = cfg.course()
+    lap_m = 20.0 if course is None else course.arc_length(course.gamma_start, course.gamma_start + course.lap_gamma)
+    return 60.0 + cfg.laps * lap_m / 0.45 + 40.0
 
 
 def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | None = None) -> dict:
@@ -64,14 +80,16 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
     for stale in (truth, summary, record):
         stale.unlink(missing_ok=True)
     mode = [] if cfg.lockstep else ["--realtime", "--speed", str(cfg.speed)]
-    wall_limit = cfg.wall_timeout_s or (900.0 if cfg.lockstep else expected_sim_time(cfg) / cfg.speed * 2 + 60)
+    expected = expected_sim_time(cfg)
+    max_sim = cfg.max_sim_time_s or max(900.0, 3.0 * expected)
+    wall_limit = cfg.wall_timeout_s or (max(900.0, 3.0 * expected) if cfg.lockstep else expected / cfg.speed * 2 + 60)
     t0 = time.perf_counter()
     guidance_rc = None
     with Stack(run_dir, ports) as stack:
         stack.start_sitl("--spawn", f"{north},{east},{down}", "--spawn-yaw-deg", str(yaw_deg),
                          "--airframe", cfg.airframe, "--wind", cfg.wind, "--seed", str(cfg.seed),
                          "--truth-log", str(truth), "--summary", str(summary),
-                         "--end-after-disarm", "1.0", "--max-sim-time", str(cfg.max_sim_time_s),
+                         "--end-after-disarm", "1.0", "--max-sim-time", str(max_sim),
                          "--spin-us", str(cfg.spin_us), *mode)
         ap_args = ["--airframe", cfg.airframe, "--param", f"QP_LINK_LAT_MS={cfg.latency_ms}", "--spin-us",
                    str(cfg.spin_us),
@@ -84,12 +102,17 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
         if mission is not None:
             upload_mission(mission.items(Home()), stack.ports.gcs_remote)
         g_args = ["--follower", cfg.follower, "--path", cfg.path, "--laps", str(cfg.laps), "--airframe",
-                  cfg.airframe, "--record", str(record), "--max-sim-time", str(cfg.max_sim_time_s)]
+                  cfg.airframe, "--record", str(record), "--max-sim-time", str(max_sim),
+                  "--follower-timeout", str(cfg.follower_timeout_s)]
         g_args += [] if cfg.lockstep else ["--realtime"]
         if cfg.rate_hz:
             g_args += ["--rate-hz", str(cfg.rate_hz)]
+        if cfg.follower_params:
+            g_args += ["--params", str(cfg.follower_params)]
         for key, value in cfg.follower_set.items():
-            g_args += ["--set", f"{key}={value}"]
+            g_args += ["--set", f"{key}={_text(value)}"]
+        for key, value in cfg.path_set.items():
+            g_args += ["--path-set", f"{key}={_text(value)}"]
         guidance = stack.start_guidance(*g_args)
         watcher = ProgressWatcher(stack, progress) if progress else None
         try:
@@ -154,9 +177,14 @@ class ProgressWatcher:
             pass
 
 
+def _text(value) -> str:
+    """A parameter value as --set text (lists as JSON, so the guidance reads them back exactly)."""
+    return json.dumps(value) if isinstance(value, (list, tuple, dict)) else str(value)
+
+
 def print_progress(status: dict) -> None:
     gamma = status.get("gamma")
     g = f"  γ = {gamma:6.2f}" if isinstance(gamma, (int, float)) else ""
-    d = status.get("distance")
+    d = status.get("distance_m")
     dist = f"  d = {d:.3f} m" if isinstance(d, (int, float)) else ""
     print(f"  t = {status.get('t', 0):7.1f} s  {status.get('phase', ''):8s}{g}{dist}", file=sys.stderr, flush=True)

@@ -11,11 +11,14 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import asdict
 from pathlib import Path as FilePath
 
 import numpy as np
 
-from guidance.paths import Path, path_from_description
+from guidance.paths import Helix, Path
+from guidance.registry import build_course
+from quadpath_interfaces.flight_record import FlightRecord
 from quadpath_interfaces.frames import wrap_pi
 from quadpath_interfaces.truth import TruthLog
 
@@ -62,7 +65,7 @@ class Track:
         heading = np.empty(n)
         g = path.gamma_start
         for i, p in enumerate(self.position):
-            c = path.closest((float(p[0]), float(p[1]), float(p[2])), g)
+            c = path.progress((float(p[0]), float(p[1]), float(p[2])), g)
             g = c.gamma
             self.gamma[i], self.distance[i] = g, c.distance
             heading[i] = path.heading(g)
@@ -119,24 +122,21 @@ def read_json(path) -> dict:
 def flight_metrics(truth_path, record_path, sitl_summary_path=None, wall_time_s: float | None = None,
                    seed: int | None = None, extra: dict | None = None) -> dict:
     """The metrics JSON of one `quadpath fly` (contract keys first, then the rest)."""
-    record = read_json(record_path)
+    record = FlightRecord.read(record_path)
     summary = read_json(sitl_summary_path) if sitl_summary_path else {}
     truth = TruthLog.read(truth_path)
-    follower = record.get("follower")
-    laps_wanted = int(math.ceil(record.get("laps", 0) - 1e-9))
+    laps_wanted = int(math.ceil((record.laps or 0) - 1e-9))
     laps: list[dict] = []
-    if record.get("path_spec") and "follow" in record.get("events", {}):
-        path = path_from_description(record["path_spec"])
-        land_t = record["events"].get("land")
-        track = Track(truth, path, record["events"]["follow"], land_t)
-        laps = track.laps(record.get("lap_gamma", path.lap_gamma), record.get("laps", 0))
-    completed = bool(record.get("phase") == "done" and record.get("failure") is None and len(laps) == laps_wanted
-                     and laps_wanted > 0)
+    if record.follow_started is not None:
+        path = build_course(record.path_spec)
+        track = Track(truth, path, record.follow_started, record.events.get("land"))
+        laps = track.laps(record.lap_gamma, record.laps or 0)
+    completed = bool(record.phase == "done" and record.ok and len(laps) == laps_wanted and laps_wanted > 0)
     last = laps[-1] if laps else {}
-    compute = record.get("compute", {})
+    compute = record.compute
     out = {
-        "follower": follower,
-        "path": record.get("path"),
+        "follower": record.follower,
+        "path": record.path,
         "completed": completed,
         "lap_time_s": last.get("lap_time_s"),
         "mean_distance_m": last.get("mean_distance_m"),
@@ -145,26 +145,35 @@ def flight_metrics(truth_path, record_path, sitl_summary_path=None, wall_time_s:
         "mean_speed_mps": last.get("mean_speed_mps"),
         "gamma_travelled": last.get("gamma_travelled"),
         "control_effort": last.get("control_effort"),
-        "compute_us_mean": compute.get("mean_us"),
+        "compute_us_mean": compute.mean_us,
         "sim_time_s": summary.get("sim_time_s", float(truth["t"][-1]) if len(truth) else 0.0),
         "wall_time_s": wall_time_s,
         "realtime_factor": summary.get("realtime_factor"),
-        "lockstep": record.get("lockstep"),
+        "lockstep": record.lockstep,
         "seed": seed,
         "laps": laps,
-        "laps_requested": record.get("laps"),
-        "variants": record.get("variants", {}),
-        "follower_params": record.get("params", {}),
-        "follower_rate_hz": record.get("rate_hz"),
-        "compute_us": compute,
-        "events_s": record.get("events", {}),
-        "failure": record.get("failure"),
+        "laps_requested": record.laps,
+        "variants": record.variants,
+        "follower_params": record.params,
+        "follower_rate_hz": record.rate_hz,
+        "follower_output": record.follower_output,
+        "path_spec": record.path_spec.to_dict(),
+        "compute_us": asdict(compute),
+        "events_s": record.events,
+        "failure": record.failure,
         "wind": truth.header.get("wind"),
         "airframe": truth.header.get("airframe"),
         "physics_us_per_step": summary.get("physics_us_per_step"),
         "truth_rows": len(truth),
-        "paper_table6": PAPER_TABLE6.get(follower) if record.get("path") == "helix" else None,
+        "paper_table6": PAPER_TABLE6.get(record.follower) if is_paper_helix(record) else None,
     }
     if extra:
         out.update(extra)
     return out
+
+
+def is_paper_helix(record: FlightRecord) -> bool:
+    """The survey's helix (eq. 44), the one its Table 6 was flown on."""
+    default = Helix().params
+    return record.path_spec.name == "helix" and all(
+        math.isclose(record.path_spec.params.get(k, math.nan), v) for k, v in default.items() if k != "turns")

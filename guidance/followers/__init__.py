@@ -1,52 +1,38 @@
 """The path followers, one module each, behind one interface (``base.Follower``).
 
-``make_follower`` builds one by its command-line name with its parameters from the parameter file
-(Table 4 by default): the file's [common] section, then the follower's own section, then overrides."""
+They are found by name through ``guidance.registry`` (entry-point group ``quadpath.followers``), the
+survey's four and any installed plugin alike.  ``follower_params`` and ``make_follower`` are the
+short forms used by the campaigns and the tests."""
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 from typing import Any
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover
-    import tomli as tomllib
+from guidance.followers.base import Follower, FollowerError, FollowerOutput, FollowerStatus
+from guidance.followers.table4 import PARAMS_FILE
+from guidance.parameters import read_params_file
 
-from guidance.followers.base import Follower, FollowerError
-
-PARAMS_FILE = Path(__file__).with_name("table4.toml")
-
-#: command-line name -> (module, class, takes an airframe)
-FOLLOWERS = {
-    "nlgl": ("guidance.followers.nlgl", "Nlgl", False),
-    "carrot": ("guidance.followers.carrot", "CarrotChasing", False),
-    "backstepping": ("guidance.followers.backstepping", "Backstepping", True),
-    "feedback-linearisation": ("guidance.followers.feedback_linearisation", "FeedbackLinearisation", True),
-}
+#: the survey's four followers (Algorithms 1-4), the ones its experiments compare
+FOLLOWERS = ("nlgl", "carrot", "backstepping", "feedback-linearisation")
 
 
-def follower_params(name: str, params_file: str | Path = PARAMS_FILE, overrides: dict | None = None) -> dict[str, Any]:
-    with open(params_file, "rb") as fh:
-        data = tomllib.load(fh)
-    params = dict(data.get("common", {}))
-    params.update(data.get(name, {}))
-    params.update(overrides or {})
-    return params
+def follower_params(name: str, params_file: str | Path | None = None, overrides: dict | None = None) -> dict[str, Any]:
+    """Every parameter of follower ``name``: its defaults, then ``params_file``, then ``overrides``
+    (checked: an unknown key or a bad value raises)."""
+    from guidance.registry import follower_class
+
+    cls = follower_class(name)
+    given = read_params_file(params_file, cls.name) if params_file is not None else {}
+    given.update(overrides or {})
+    return cls.resolve_params(given)
 
 
-def follower_class(name: str) -> tuple[type[Follower], bool]:
-    if name not in FOLLOWERS:
-        raise ValueError(f"unknown follower {name!r} (one of {', '.join(FOLLOWERS)})")
-    module, cls, needs_airframe = FOLLOWERS[name]
-    return getattr(importlib.import_module(module), cls), needs_airframe
+def make_follower(name: str, path, params: dict[str, Any] | None = None, airframe=None) -> Follower:
+    from guidance.registry import make_follower as make
+
+    return make(name, path, params, airframe)
 
 
-def make_follower(name: str, path, params: dict[str, Any], airframe=None) -> Follower:
-    cls, needs_airframe = follower_class(name)
-    return cls(path, params, airframe) if needs_airframe else cls(path, params)
-
-
-__all__ = ["FOLLOWERS", "Follower", "FollowerError", "PARAMS_FILE", "follower_class", "follower_params",
-           "make_follower"]
+__all__ = ["FOLLOWERS", "Follower", "FollowerError", "FollowerOutput", "FollowerStatus", "PARAMS_FILE",
+           "follower_params", "make_follower"]

@@ -60,10 +60,11 @@ import logging
 import math
 from typing import Any
 
-from quadpath_interfaces.airframe import Airframe
-from guidance.followers import follower_params
-from guidance.followers.base import Follower, FollowerError
+from guidance.followers.base import Follower, FollowerError, FollowerOutput, FollowerStatus
+from guidance.followers.table4 import PARAMS_FILE
+from guidance.parameters import Param
 from guidance.paths import Path
+from quadpath_interfaces.airframe import Airframe
 from quadpath_interfaces.frames import body_to_world, flip, rotation_matrix, world_to_body
 from quadpath_interfaces.records import ThrustTorque, VehicleState
 
@@ -219,39 +220,50 @@ def timing_law(gamma: float, gamma_dot: float, gamma_dot_d: float, tangent: Vec3
     return -k_gamma * scalar_sigmoid(lead - gamma_dot_d, p_max) + along
 
 
+def _variant(name: str, errata: int) -> Param:
+    return Param(name, CONSISTENT, f"reading of errata {errata} (module docstring)", choices=(CONSISTENT, PRINTED))
+
+
 class Backstepping(Follower):
-    """Algorithm 1.  ``params``: Table 4 gains (missing keys come from table4.toml), ``v_path_mps``,
-    and the variant switches of the module docstring."""
+    """Backstepping (Algorithm 1): thrust and torques from a Lyapunov design on the path's virtual point.
+
+    Parameters: Table 4's gains (defaults from table4.toml), ``v_path_mps``, and the variant switches of
+    the module docstring."""
 
     name = "backstepping"
-    output = "thrust-torque"
+    output = FollowerOutput.THRUST_TORQUE
     default_rate_hz = 250.0
+    defaults_file = PARAMS_FILE
+    needs_airframe = True  # a wrong mass alone offsets the path by ~0.3 m per 10 % (no integral action)
+    parameters = (
+        Param("v_path_mps", doc="V_path: speed along the path, γ̇_d = V_path/A (eq. 45)", unit="m/s", above=0.0,
+              maximum=10.0),
+        Param("k1", doc="position error gain (eq. 9)", above=0.0),
+        Param("k2", doc="velocity error gain (eq. 11)", above=0.0),
+        Param("k3", doc="thrust-direction gain (eq. 15)", above=0.0),
+        Param("k4", doc="attitude error gain (eq. 16)", above=0.0),
+        Param("k_gamma", doc="timing-law gain k_γ (eq. 20)", minimum=0.0),
+        Param("l1", doc="yaw PD proportional gain (eq. 19)", minimum=0.0),
+        Param("l2", doc="yaw PD derivative gain (eq. 19)", minimum=0.0),
+        Param("p_max", doc="sigmoid bound of eq. (10)", above=0.0),
+        Param("k_f", doc="derivative-estimation filter bandwidth (Fig. 3)", unit="1/s", above=0.0),
+        Param("initial_gamma_dot", math.nan, "γ̇ at reset; NaN: γ̇_d (see reset)", unit="rad/s"),
+        _variant("path_frame", 1), _variant("r1d_sign", 2), _variant("omega_vee", 3), _variant("timing_law", 4),
+        _variant("yaw_feedforward", 5),
+    )
 
-    def __init__(self, path: Path, params: dict[str, Any] | None, airframe: Airframe):
-        if airframe is None:  # a wrong mass alone offsets the path by ~0.3 m per 10 % (no integral action)
-            raise FollowerError("backstepping needs the airframe (mass, inertia) the vehicle flies with")
-        merged = {**follower_params(self.name), **dict(params or {})}
-        super().__init__(path, merged)
+    def __init__(self, path: Path, params: dict[str, Any] | None, airframe: Airframe | None):
+        super().__init__(path, params, airframe)
         corners = getattr(path, "corner_gammas", ())
         if len(corners) > 2:
             raise FollowerError("backstepping needs a twice-differentiable path (eqs. 8-23); "
                                 f"{path.name} has corners")
-        try:
-            for key in GAINS:
-                setattr(self, "_" + key, float(merged[key]))
-        except KeyError as missing:
-            raise FollowerError(f"backstepping parameter {missing} missing") from None
-        except (TypeError, ValueError) as bad:
-            raise FollowerError(f"backstepping parameter not a number: {bad}") from None
-        self._variants = {}
-        for key in VARIANTS:
-            choice = str(merged.get(key, CONSISTENT)).lower()
-            if choice not in (CONSISTENT, PRINTED):
-                raise FollowerError(f"backstepping {key} must be 'consistent' or 'printed', not {choice!r}")
-            self._variants[key] = choice
-        self.rate_hz = float(merged.get("rate_hz", self.default_rate_hz))
-        # γ̇ at reset (rad/s); absent or NaN: γ̇_d (see reset).  0 starts the virtual point at rest.
-        self._initial_gamma_dot = float(merged.get("initial_gamma_dot", math.nan))
+        merged = self.params
+        for key in GAINS:
+            setattr(self, "_" + key, float(merged[key]))
+        self._variants = {key: merged[key] for key in VARIANTS}
+        # γ̇ at reset (rad/s); NaN: γ̇_d (see reset).  0 starts the virtual point at rest.
+        self._initial_gamma_dot = float(merged["initial_gamma_dot"])
         self._m = airframe.mass
         self._g = airframe.gravity
         self._inertia = tuple(airframe.inertia)
@@ -280,10 +292,10 @@ class Backstepping(Follower):
     def variants(self) -> dict[str, str]:
         return dict(self._variants)
 
-    def status(self) -> dict[str, Any]:
-        return {"gamma": self._gamma, "gamma_dot": self._gamma_dot, "gamma_ddot": self._gamma_ddot,
-                "distance_m": self._distance,
-                "thrust_d_n": self._thrust_d, "at_path_end": self._at_end}
+    def status(self) -> FollowerStatus:
+        return FollowerStatus(self._gamma, None if math.isnan(self._distance) else self._distance,
+                              extra={"gamma_dot": self._gamma_dot, "gamma_ddot": self._gamma_ddot,
+                                     "thrust_d_n": self._thrust_d, "at_path_end": self._at_end})
 
     def gamma_dot_desired(self, gamma: float | None = None) -> float:
         if self._gamma_dot_fixed is not None:

@@ -3,18 +3,21 @@ ahead of the closest point, wherever the vehicle is."""
 
 from __future__ import annotations
 
-from guidance.followers.geometric import GeometricFollower
+from guidance.followers.geometric import V_PATH, GeometricFollower
+from guidance.parameters import Param
 from guidance.paths import ClosestPoint
 
 
 class CarrotChasing(GeometricFollower):
-    name = "carrot"
+    """3D Carrot-Chasing (Algorithm 4): face the point δ along the arc past the closest point."""
 
-    def __init__(self, path, params):
-        super().__init__(path, params)
-        self.delta = float(params["carrot_arc_m"])  # δ
-        if not self.delta > 0.0:
-            raise ValueError("Carrot-Chasing needs a positive carrot distance δ")
+    name = "carrot"
+    parameters = (V_PATH, Param("carrot_arc_m", doc="δ: arc length from the closest point to the VTP (Algorithm 4)",
+                                unit="m", above=0.0, maximum=50.0))
+
+    def __init__(self, path, params=None, airframe=None):
+        super().__init__(path, params, airframe)
+        self.delta = float(self.params["carrot_arc_m"])  # δ
 
     def virtual_target(self, p, closest: ClosestPoint) -> float:
         return self.path.gamma_after_arc(closest.gamma, self.delta)  # line 4: ∫‖p′_d‖dγ = δ

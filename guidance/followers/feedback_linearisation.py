@@ -69,11 +69,12 @@ import logging
 import math
 from typing import Any
 
-from quadpath_interfaces.airframe import Airframe
-from guidance.followers import follower_params
-from guidance.followers.base import Follower, FollowerError
+from guidance.followers.base import Follower, FollowerError, FollowerOutput, FollowerStatus
 from guidance.followers.fl_lie import LIE
+from guidance.followers.table4 import PARAMS_FILE
+from guidance.parameters import Param
 from guidance.paths import Path
+from quadpath_interfaces.airframe import Airframe
 from quadpath_interfaces.frames import unwrap_near
 from quadpath_interfaces.records import ThrustTorque, VehicleState
 
@@ -87,6 +88,7 @@ VARIANTS = {
     "yaw_rate_reference": ("improved", "printed"),  # errata 11
     "speed_reference": ("printed", "along-helix"),  # Algorithm 2 line 7
 }
+ERRATA = {"theta_dot_row": "8", "yaw_rate_reference": "11"}
 HALF_PI = 0.5 * math.pi
 TWO_PI = 2.0 * math.pi
 #: β is refused when a pivot of the scaled elimination falls below this (see ``solve4``)
@@ -141,13 +143,24 @@ def solve4(a, b, col_scale) -> tuple[float, float, float, float] | None:
 
 
 class FeedbackLinearisation(Follower):
-    name = "feedback-linearisation"
-    output = "thrust-torque"
-    default_rate_hz = 250.0
+    """Feedback Linearisation (Algorithm 2): thrust and torques that make the helix outputs linear."""
 
-    def __init__(self, path: Path, params: dict[str, Any] | None, airframe: Airframe):
-        merged = {**follower_params(SECTION), **dict(params or {})}
-        super().__init__(path, merged)
+    name = "feedback-linearisation"
+    output = FollowerOutput.THRUST_TORQUE
+    default_rate_hz = 250.0
+    defaults_file = PARAMS_FILE
+    needs_airframe = True
+    parameters = (
+        Param("v_path_mps", doc="V_path: the rate of h3 (line 7)", unit="m/s", above=0.0, maximum=10.0),
+        *(Param(key, doc=f"eq. (43) gain K{key[1:]}") for key in GAINS),
+        Param("min_axis_distance_m", 0.1, "refuse closer to the helix axis (h3 undefined there)", "m", above=0.0),
+        *(Param(key, allowed[0], f"reading (module docstring){'; errata ' + ERRATA[key] if key in ERRATA else ''}",
+                choices=allowed) for key, allowed in VARIANTS.items()),
+    )
+
+    def __init__(self, path: Path, params: dict[str, Any] | None, airframe: Airframe | None):
+        super().__init__(path, params, airframe)
+        merged = self.params
         try:
             self._radius = float(getattr(path, "radius"))
             self._climb = float(getattr(path, "climb"))
@@ -157,24 +170,13 @@ class FeedbackLinearisation(Follower):
                                 f"circular xy projection into its outputs); {path.name} is not one") from None
         if not self._radius > 0.0:
             raise FollowerError(f"feedback linearisation needs a helix radius > 0, not {self._radius}")
-        try:
-            self._k = {key: float(merged[key]) for key in GAINS}
-            self._v_path = float(merged["v_path_mps"])
-            self._min_axis = float(merged.get("min_axis_distance_m", 0.1))
-        except KeyError as missing:
-            raise FollowerError(f"feedback linearisation parameter {missing} missing") from None
-        except (TypeError, ValueError) as bad:
-            raise FollowerError(f"feedback linearisation parameter not a number: {bad}") from None
+        self._k = {key: float(merged[key]) for key in GAINS}
+        self._v_path = float(merged["v_path_mps"])
+        self._min_axis = float(merged["min_axis_distance_m"])
         bad_numbers = [k for k, v in self._k.items() if not math.isfinite(v)]
-        if bad_numbers or not (math.isfinite(self._v_path) and self._v_path > 0.0):
-            raise FollowerError(f"feedback linearisation needs finite gains and V_path > 0 ({bad_numbers})")
-        self._variants = {}
-        for key, allowed in VARIANTS.items():
-            choice = str(merged.get(key, allowed[0])).lower()
-            if choice not in allowed:
-                raise FollowerError(f"feedback linearisation {key} must be one of {allowed}, not {choice!r}")
-            self._variants[key] = choice
-        self.rate_hz = float(merged.get("rate_hz", self.default_rate_hz))
+        if bad_numbers:
+            raise FollowerError(f"feedback linearisation needs finite gains ({bad_numbers})")
+        self._variants = {key: merged[key] for key in VARIANTS}
         self._lie = LIE[self._variants["theta_dot_row"]]
         jxx, jyy, jzz = (float(j) for j in airframe.inertia)
         self._m, self._g = float(airframe.mass), float(airframe.gravity)
@@ -206,13 +208,13 @@ class FeedbackLinearisation(Follower):
     def variants(self) -> dict[str, str]:
         return dict(self._variants)
 
-    def status(self) -> dict[str, Any]:
-        out = {"gamma": self.gamma, **self._last}
-        if self._theta_xy is not None:
-            out["distance_m"] = self._helix_distance(self._position, self._theta_xy)
-            # The law has no end: it keeps circling the helix; the caller decides when to stop.
-            out["at_path_end"] = self._theta_xy >= self.path.gamma_end
-        return out
+    def status(self) -> FollowerStatus:
+        if self._theta_xy is None:
+            return FollowerStatus(self.gamma)
+        # The law has no end: it keeps circling the helix; the caller decides when to stop.
+        extra = {**self._last, "at_path_end": self._theta_xy >= self.path.gamma_end}
+        return FollowerStatus(self.gamma, self._helix_distance(self._position, self._theta_xy),
+                              yaw_ref=self._last.get("yaw_reference"), extra=extra)
 
     @property
     def thrust_states(self) -> tuple[float, float]:

@@ -9,19 +9,25 @@ from __future__ import annotations
 import math
 from abc import abstractmethod
 
-from guidance.followers.base import Follower
+from guidance.followers.base import Follower, FollowerOutput, FollowerStatus
+from guidance.followers.table4 import PARAMS_FILE
+from guidance.parameters import Param
 from guidance.paths import ClosestPoint
 from quadpath_interfaces.frames import unwrap_near
 from quadpath_interfaces.records import VehicleState, VelocityAltitudeYaw
 
+V_PATH = Param("v_path_mps", doc="V_path: the speed the follower scales its forward command by", unit="m/s",
+               above=0.0, maximum=10.0)
+
 
 class GeometricFollower(Follower):
-    output = "velocity"
+    output = FollowerOutput.VELOCITY_ALTITUDE_YAW
     default_rate_hz = 50.0
+    defaults_file = PARAMS_FILE
 
-    def __init__(self, path, params):
-        super().__init__(path, params)
-        self.v_path = float(params["v_path_mps"])
+    def __init__(self, path, params=None, airframe=None):
+        super().__init__(path, params, airframe)
+        self.v_path = float(self.params["v_path_mps"])
         self.gamma_prev = path.gamma_start
         self._closest: ClosestPoint | None = None
         self._gamma_vtp = path.gamma_start
@@ -47,7 +53,7 @@ class GeometricFollower(Follower):
     def update(self, state: VehicleState) -> VelocityAltitudeYaw:
         path = self.path
         p = (state.x, state.y, state.z)
-        closest = path.closest(p, self.gamma_prev)  # lines 2–3: d_min, γ_dmin on [γ_prev, γ_f]
+        closest = path.progress(p, self.gamma_prev)  # lines 2–3: d_min, γ_dmin on [γ_prev, γ_f]
         g_vtp = self.virtual_target(p, closest)
         vx, vy, vz = path.point(g_vtp)
         dx, dy = vx - state.x, vy - state.y
@@ -64,7 +70,6 @@ class GeometricFollower(Follower):
         self._closest, self._gamma_vtp = closest, g_vtp
         return VelocityAltitudeYaw(self.forward_speed(d_xy, d_vtp), 0.0, z_ref, self._yaw_ref)  # v_ref = 0
 
-    def status(self) -> dict:
+    def status(self) -> FollowerStatus:
         c = self._closest
-        return {"gamma": self.gamma_prev, "gamma_vtp": self._gamma_vtp,
-                "distance": None if c is None else c.distance, "yaw_ref": self._yaw_ref}
+        return FollowerStatus(self.gamma_prev, None if c is None else c.distance, self._gamma_vtp, self._yaw_ref)

@@ -3,18 +3,21 @@ Euclidean distance L from the vehicle; farther than L from the path, the VTP is 
 
 from __future__ import annotations
 
-from guidance.followers.geometric import GeometricFollower
+from guidance.followers.geometric import V_PATH, GeometricFollower
+from guidance.parameters import Param
 from guidance.paths import ClosestPoint
 
 
 class Nlgl(GeometricFollower):
-    name = "nlgl"
+    """3D-NLGL (Algorithm 3): face the path's forward crossing of a sphere of radius L about the vehicle."""
 
-    def __init__(self, path, params):
-        super().__init__(path, params)
-        self.lookahead = float(params["lookahead_m"])  # L
-        if not self.lookahead > 0.0:
-            raise ValueError("NLGL needs a positive lookahead L")
+    name = "nlgl"
+    parameters = (V_PATH, Param("lookahead_m", doc="L: radius of the sphere about the vehicle whose forward crossing with the path is the VTP (Algorithm 3)",
+                                unit="m", above=0.0, maximum=50.0))
+
+    def __init__(self, path, params=None, airframe=None):
+        super().__init__(path, params, airframe)
+        self.lookahead = float(self.params["lookahead_m"])  # L
 
     def virtual_target(self, p, closest: ClosestPoint) -> float:
         if closest.distance > self.lookahead:  # lines 4–5

@@ -1,18 +1,22 @@
-"""Desired paths p_d(γ) in the paper's world frame, shared by the guidance and the metrics."""
+"""Desired paths p_d(γ) in the paper's world frame, one module each behind ``base.Path``; shared by the
+followers and the metrics.  They are built by name through ``guidance.registry``."""
 
 from guidance.paths.base import ClosestPoint, Path
+from guidance.paths.circle import Circle
 from guidance.paths.helix import Helix
+from guidance.paths.lemniscate import Lemniscate
+from guidance.paths.line import Line
 from guidance.paths.polyline import Polyline
+from guidance.paths.run_out import RunOut
+from guidance.paths.waypoints import Waypoints
 
 
 def path_from_description(d: dict) -> Path:
-    """Rebuild a path from its ``describe()`` dictionary (as the guidance records it)."""
-    kind = d.get("kind")
-    if kind == "helix":
-        return Helix(d["radius"], d["climb_per_rad"], d["z0"], d["gamma_start"], d["gamma_end"])
-    if kind == "polyline":
-        return Polyline(d["waypoints"], d.get("extension_m", 0.0))
-    raise ValueError(f"unknown path kind {kind!r}")
+    """Rebuild a course from its ``describe()`` (a flight record's ``path_spec``)."""
+    from guidance.registry import build_course
+
+    return build_course(d)
 
 
-__all__ = ["ClosestPoint", "Helix", "Path", "Polyline", "path_from_description"]
+__all__ = ["Circle", "ClosestPoint", "Helix", "Lemniscate", "Line", "Path", "Polyline", "RunOut", "Waypoints",
+           "path_from_description"]

@@ -1,21 +1,38 @@
 """The path interface every follower and every metric uses (Definition 1 of the survey).
 
-A path is a curve p_d(γ) in the paper's world frame (z up), parametrised by the virtual arc
-γ ∈ [γ_start, γ_end], with its first and second derivatives with respect to γ.  The generic searches
-below (closest point, first point at a distance, arc length) work on a dense table of samples and then
-refine on the continuous curve, so they are robust to far-away vehicles and fast enough for a 250 Hz
-loop; concrete paths override what they can do in closed form.
+A path is a curve p_d(γ) in the paper's world frame (x north, y west, z up; metres), parametrised by the
+virtual arc γ ∈ [γ_start, γ_end], with its first and second derivatives with respect to γ.  The generic
+searches below (closest point, forward progress, first point at a distance, arc length) work on a dense
+table of samples and then refine on the continuous curve, so they are robust to far-away vehicles and
+fast enough for a 250 Hz loop; concrete paths override what they can do in closed form.
+
+A path is built from its declared parameters (``parameters``; ``params`` holds the values it was built
+with) and flown for a number of laps: ``for_laps`` gives the *course* the follower sees — a periodic
+path (helix, circle, lemniscate) extended to the laps plus a run-out, an open path (line, waypoints)
+with a straight run-out past its end, so a look-ahead always has somewhere to aim.  ``describe`` is the
+``PathSpec`` that rebuilds that course exactly (``guidance.registry.build_course``).
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from abc import ABC, abstractmethod
-from typing import NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
+from guidance.parameters import Param
+from quadpath_interfaces.flight_record import PathSpec
+
 Vec3 = tuple[float, float, float]
+
+#: a periodic course runs this fraction of a lap past its last lap (the helix: 1 rad, as since issue 2)
+RUN_OUT_LAPS = 1.0 / (2.0 * math.pi)
+#: an open course runs this far past its end, straight along its last tangent
+RUN_OUT_M = 2.0
+#: forward progress looks this much farther along the arc than twice the distance to the last point
+PROGRESS_MARGIN_M = 0.5
 
 
 class ClosestPoint(NamedTuple):
@@ -27,7 +44,12 @@ class ClosestPoint(NamedTuple):
 class Path(ABC):
     """A parametrised curve.  Subclasses give ``point``, ``tangent`` and ``curvature``."""
 
-    name: str = "path"
+    #: the name it is registered under (``--path NAME``)
+    name: ClassVar[str] = "path"
+    #: declared parameters (the keyword arguments of the constructor)
+    parameters: ClassVar[tuple[Param, ...]] = ()
+    #: p_d(γ) is defined beyond γ_end and repeats every ``lap_gamma`` (in x, y at least)
+    periodic: ClassVar[bool] = False
 
     def __init__(self, gamma_start: float, gamma_end: float, sample_spacing_m: float = 0.02):
         if not gamma_end > gamma_start:
@@ -36,6 +58,8 @@ class Path(ABC):
         self.gamma_end = float(gamma_end)
         self._spacing = sample_spacing_m
         self._table: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.params: dict[str, Any] = {}  # the declared parameters' values (subclasses fill it)
+        self.registered_as: str | None = None  # the --path reference it was built from, if not ``name``
 
     # --- the curve --------------------------------------------------------------------------------
     @abstractmethod
@@ -54,14 +78,44 @@ class Path(ABC):
         """p_d at many γ, shape (n, 3).  Subclasses vectorise this."""
         return np.array([self.point(float(g)) for g in gammas])
 
+    def spec(self) -> PathSpec:
+        """What rebuilds this path: its registered name, its parameters and, for a periodic path, its γ end."""
+        return PathSpec(self.registered_as or self.name, dict(self.params),
+                        self.gamma_end if self.periodic else None)
+
     def describe(self) -> dict:
-        """A JSON-friendly description from which ``guidance.paths.path_from_description`` rebuilds the path."""
-        raise NotImplementedError(f"{type(self).__name__} cannot describe itself")
+        """``spec()`` as JSON-friendly data (the flight record's ``path_spec``)."""
+        return self.spec().to_dict()
 
     @property
     def lap_gamma(self) -> float:
         """γ of one lap: the whole path unless the path repeats (the helix: one turn)."""
         return self.gamma_end - self.gamma_start
+
+    # --- courses ----------------------------------------------------------------------------------
+    def with_gamma_end(self, gamma_end: float) -> "Path":
+        """The same curve over [γ_start, gamma_end] (periodic paths: p_d(γ) is defined beyond γ_end)."""
+        if not self.periodic:
+            raise ValueError(f"the {self.name} path is not periodic: it cannot be extended")
+        if not gamma_end > self.gamma_start:
+            raise ValueError("a path needs gamma_end > gamma_start")
+        other = copy.copy(self)
+        other.gamma_end = float(gamma_end)
+        other._table = None
+        return other
+
+    def for_laps(self, laps: float) -> "Path":
+        """The course the follower flies for ``laps`` laps: the laps plus a run-out (module doc)."""
+        if not laps > 0.0:
+            raise ValueError("laps must be positive")
+        if self.periodic:
+            lap = self.lap_gamma
+            return self.with_gamma_end(self.gamma_start + (laps + RUN_OUT_LAPS) * lap)
+        if laps > 1.0 + 1e-9:
+            raise ValueError(f"the {self.name} path is open: it is flown once (laps at most 1)")
+        from guidance.paths.run_out import RunOut
+
+        return RunOut(self, RUN_OUT_M)
 
     def heading(self, gamma: float) -> float:
         """Direction of the tangent in the horizontal plane, atan2(y′, x′) (the 'path tangent angle')."""
@@ -88,6 +142,17 @@ class Path(ABC):
         return self.arc_length(self.gamma_start, self.gamma_end)
 
     # --- searches ---------------------------------------------------------------------------------
+    def progress(self, p: Vec3, gamma_prev: float) -> ClosestPoint:
+        """Forward-only progress (Algorithms 3–4, lines 2–3, γ_prev the search's start): the closest
+        point on [γ_prev, γ_prev + window].  Any point nearer than p_d(γ_prev) lies within twice that
+        distance of it, so a window of 2 d(γ_prev) of arc (plus a margin) finds every nearer point the
+        vehicle can be approaching — and never the other lobe of a curve that comes back on itself
+        (a lemniscate's crossing, a spline's loop) while the vehicle is near the path."""
+        g0 = self.clamp(gamma_prev)
+        d0 = _dist(p, self.point(g0))
+        hi = self.gamma_after_arc(g0, 2.0 * d0 + PROGRESS_MARGIN_M)
+        return self.closest(p, g0, max(hi, g0))
+
     def closest(self, p: Vec3, gamma_from: float | None = None, gamma_to: float | None = None) -> ClosestPoint:
         """The global minimum of ‖p − p_d(γ)‖ over γ ∈ [gamma_from, gamma_to] (default: whole path).
 

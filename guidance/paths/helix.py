@@ -1,4 +1,7 @@
-"""The survey's helix, eq. (44): p_d(γ) = [A cos γ, A sin γ, c γ + z0], A = 3 m, c = 1 m/rad, z0 = 3 m."""
+"""The survey's helix, eq. (44): p_d(γ) = [A cos γ, A sin γ, c γ + z0], A = 3 m, c = 1 m/rad, z0 = 3 m.
+
+Parameters: ``radius_m`` (A), ``pitch_m`` (the climb per turn, 2π c), ``start_altitude_m`` (z0) and
+``turns`` (the γ range, 2π per turn; a course extends it to the laps flown)."""
 
 from __future__ import annotations
 
@@ -6,18 +9,37 @@ import math
 
 import numpy as np
 
-from guidance.paths.base import ClosestPoint, Path, Vec3
+from guidance.parameters import Param
+from guidance.paths.base import RUN_OUT_LAPS, ClosestPoint, Path, Vec3
+
+TWO_PI = 2.0 * math.pi
+SEPARATE_TURNS_M = 2.0  # a pitch at least this large: no turn comes near another
+RUN_OUT_RAD = 1.0  # = 2π RUN_OUT_LAPS, written exactly so every course is the one flown since issue 2
 
 
 class Helix(Path):
     name = "helix"
+    periodic = True
+    parameters = (
+        Param("radius_m", 3.0, "A, radius about the world z axis", "m", above=0.0, maximum=1000.0),
+        Param("pitch_m", TWO_PI, "climb per turn, 2π c (c = 1 m/rad in eq. 44); 0 is a flat circle", "m",
+              minimum=-1000.0, maximum=1000.0),
+        Param("start_altitude_m", 3.0, "z0, altitude at γ = 0", "m", minimum=0.0, maximum=1000.0),
+        Param("turns", 2.0 + RUN_OUT_LAPS, "turns of the curve (a course extends it to the laps flown)",
+              above=0.0, maximum=1e4),
+    )
 
-    def __init__(self, radius: float = 3.0, climb_per_rad: float = 1.0, z0: float = 3.0,
-                 gamma_start: float = 0.0, gamma_end: float = 4.0 * math.pi + 1.0):
-        super().__init__(gamma_start, gamma_end)
-        self.radius = float(radius)
-        self.climb = float(climb_per_rad)
-        self.z0 = float(z0)
+    def __init__(self, radius_m: float = 3.0, pitch_m: float = TWO_PI, start_altitude_m: float = 3.0,
+                 turns: float = 2.0 + RUN_OUT_LAPS, *, gamma_end: float | None = None):
+        """``gamma_end`` (internal) gives the γ range directly instead of ``turns``."""
+        if gamma_end is None:
+            gamma_end = 4.0 * math.pi + RUN_OUT_RAD if turns == 2.0 + RUN_OUT_LAPS else TWO_PI * turns
+        super().__init__(0.0, gamma_end)
+        self.radius = float(radius_m)
+        self.climb = float(pitch_m) / TWO_PI  # c, m per radian
+        self.z0 = float(start_altitude_m)
+        self.params = {"radius_m": self.radius, "pitch_m": float(pitch_m), "start_altitude_m": self.z0,
+                       "turns": float(turns)}
         self._speed = math.hypot(self.radius, self.climb)  # ‖p′_d‖, constant on a helix
 
     def point(self, gamma: float) -> Vec3:
@@ -118,6 +140,15 @@ class Helix(Path):
             lo = hi
         return None
 
-    def describe(self) -> dict:
-        return {"kind": "helix", "radius": self.radius, "climb_per_rad": self.climb, "z0": self.z0,
-                "gamma_start": self.gamma_start, "gamma_end": self.gamma_end}
+    def for_laps(self, laps: float) -> "Helix":
+        """``laps`` turns and one radian more (the course of every helix flight since issue 2)."""
+        if not laps > 0.0:
+            raise ValueError("laps must be positive")
+        return self.with_gamma_end(TWO_PI * laps + RUN_OUT_RAD)
+
+    def progress(self, p: Vec3, gamma_prev: float) -> ClosestPoint:
+        """Forward-only over the whole rest of the helix (Algorithms 3–4 as printed) while its turns are
+        far apart; a flat or nearly flat helix repeats itself, so it takes the windowed search."""
+        if abs(self.climb) * TWO_PI >= SEPARATE_TURNS_M:
+            return self.closest(p, gamma_prev)
+        return super().progress(p, gamma_prev)

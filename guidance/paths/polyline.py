@@ -10,11 +10,16 @@ import math
 
 import numpy as np
 
-from guidance.paths.base import ClosestPoint, Path, Vec3
+from guidance.parameters import Param
+from guidance.paths.base import RUN_OUT_M, ClosestPoint, Path, Vec3
 
 
 class Polyline(Path):
     name = "polyline"
+    parameters = (
+        Param("waypoints", kind="points", doc="[[x, y, z], ...] in the paper's world frame (z up), at least two"),
+        Param("extension_m", 0.0, "a straight segment past the last waypoint", "m", minimum=0.0, maximum=1e3),
+    )
 
     def __init__(self, waypoints, extension_m: float = 0.0):
         pts = np.asarray(waypoints, dtype=float)
@@ -36,6 +41,17 @@ class Polyline(Path):
         self.corner_gammas = tuple(float(c) for c in self._cum)
         self.extension = float(extension_m)
         super().__init__(0.0, float(self._cum[-1]))
+        self.params = {"waypoints": [list(w) for w in self.given_waypoints], "extension_m": self.extension}
+
+    @property
+    def lap_gamma(self) -> float:
+        """The polyline is flown once, to its last given waypoint (the extension is to aim at)."""
+        return self.gamma_end - self.extension
+
+    def for_laps(self, laps: float) -> "Polyline":
+        if laps > 1.0 + 1e-9:
+            raise ValueError("a polyline is flown once (laps at most 1)")
+        return Polyline(self.given_waypoints, self.extension + RUN_OUT_M)
 
     def _segment(self, gamma: float) -> int:
         i = int(np.searchsorted(self._cum, gamma, side="right")) - 1
@@ -78,5 +94,3 @@ class Polyline(Path):
                 best_g, best_d = float(gi), d
         return ClosestPoint(best_g, best_d, self.point(best_g))
 
-    def describe(self) -> dict:
-        return {"kind": "polyline", "waypoints": self.given_waypoints, "extension_m": self.extension}

@@ -1,0 +1,164 @@
+"""A smooth path through 3-D waypoints: a C² cubic spline, re-parametrised by arc length.
+
+The spline p(u) interpolates the waypoints at u = their cumulative chord length (scipy's CubicSpline,
+"not-a-knot" ends, or periodic when ``closed``).  The path is then p_d(γ) = p(u(γ)) with γ the arc
+length, so ‖p′_d‖ = 1 and the followers' speeds and look-aheads mean metres along the curve:
+s(u) is integrated per spline piece with 8-point Gauss–Legendre, and u(γ) inverted by Newton's method
+on s(u) = γ from a table.  With v = dp/du, a = d²p/du²:  p′_d = v/‖v‖,  p″_d = (a − (v·a) v/‖v‖²)/‖v‖².
+
+Unlike ``polyline`` (a mission's straight legs, with corners), this curve has continuous curvature, so
+the control-oriented followers can fly it.  A loop in the spline, or a waypoint list that passes near
+itself, is what ``Path.progress`` keeps the forward-only search from jumping across.
+
+Waypoints: ``[[x, y, z], ...]`` in the paper's world frame (x north, y west, z up), or the name of a
+file holding them — JSON ``{"waypoints": [[x, y, z], ...], "frame": "paper" | "ned"}`` or text, one
+"x y z" per line (paper frame; '#' starts a comment).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path as FilePath
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from guidance.parameters import Param
+from guidance.paths.base import Path, Vec3
+from quadpath_interfaces.frames import flip
+
+#: a pleasant default route, about 22 m, climbing from 3 to 4.5 m
+DEFAULT_WAYPOINTS = ([0.0, 0.0, 3.0], [4.0, 1.0, 3.3], [6.0, 5.0, 3.8], [3.0, 8.0, 4.3], [-1.0, 7.0, 4.5],
+                     [-3.0, 3.0, 4.0])
+_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(8)
+_TABLE_PER_PIECE = 64
+
+
+class Waypoints(Path):
+    name = "waypoints"
+    parameters = (
+        Param("waypoints", [list(w) for w in DEFAULT_WAYPOINTS],
+              "[[x, y, z], ...] (paper frame, z up) or a file name (module doc)", "m", kind="any"),
+        Param("closed", False, "join the last waypoint back to the first (a periodic, C² loop)"),
+    )
+
+    def __init__(self, waypoints=DEFAULT_WAYPOINTS, closed: bool = False):
+        pts = np.asarray(load_waypoints(waypoints), dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2 or not np.all(np.isfinite(pts)):
+            raise ValueError("a waypoint path needs at least two finite [x, y, z] waypoints")
+        keep = np.concatenate(([True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-6))
+        pts = pts[keep]
+        if closed:
+            if np.linalg.norm(pts[-1] - pts[0]) > 1e-6:
+                pts = np.vstack((pts, pts[:1]))
+            if len(pts) < 4:
+                raise ValueError("a closed waypoint path needs at least three distinct waypoints")
+        elif len(pts) < 2:
+            raise ValueError("a waypoint path needs two distinct waypoints")
+        self.periodic = bool(closed)
+        knots = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))))
+        bc = "periodic" if closed else ("not-a-knot" if len(pts) > 3 else "natural")
+        self._p = CubicSpline(knots, pts, bc_type=bc, axis=0)
+        self._v = self._p.derivative(1)
+        self._a = self._p.derivative(2)
+        self._u_max = float(knots[-1])
+        # arc length s(u) on a table: Gauss–Legendre on each sub-interval
+        u = np.concatenate([np.linspace(k0, k1, _TABLE_PER_PIECE, endpoint=False) for k0, k1 in
+                            zip(knots[:-1], knots[1:])] + [knots[-1:]])
+        mid, half = 0.5 * (u[1:] + u[:-1]), 0.5 * (u[1:] - u[:-1])
+        nodes = mid[:, None] + half[:, None] * _GAUSS_X[None, :]
+        speed = np.linalg.norm(self._v(nodes.ravel()), axis=1).reshape(nodes.shape)
+        s = np.concatenate(([0.0], np.cumsum((speed * _GAUSS_W[None, :]).sum(axis=1) * half)))
+        self._u_table, self._s_table = u, s
+        self._length = float(s[-1])
+        super().__init__(0.0, self._length)
+        self.waypoint_gammas = tuple(float(np.interp(k, u, s)) for k in knots)
+        self.params = {"waypoints": pts[:-1].tolist() if closed else pts.tolist(), "closed": bool(closed)}
+
+    @property
+    def lap_gamma(self) -> float:
+        return self._length
+
+    # --- arc-length re-parametrisation --------------------------------------------------------------
+    def _u(self, gamma: float) -> float:
+        s = gamma % self._length if self.periodic else min(max(gamma, 0.0), self._length)
+        u = float(np.interp(s, self._s_table, self._u_table))
+        i = int(np.searchsorted(self._s_table, s, side="right")) - 1
+        i = min(max(i, 0), len(self._u_table) - 2)
+        u0, s0 = self._u_table[i], self._s_table[i]
+        for _ in range(4):  # Newton on s(u) = s, from the table's guess; s′(u) = ‖v(u)‖
+            su = s0 + self._arc(u0, u)
+            step = (su - s) / max(float(np.linalg.norm(self._v(u))), 1e-12)
+            u -= step
+            if abs(step) < 1e-13:
+                break
+        return min(max(u, 0.0), self._u_max)
+
+    def _arc(self, u0: float, u1: float) -> float:
+        mid, half = 0.5 * (u0 + u1), 0.5 * (u1 - u0)
+        speed = np.linalg.norm(self._v(mid + half * _GAUSS_X), axis=1)
+        return float((speed * _GAUSS_W).sum() * half)
+
+    # --- the curve --------------------------------------------------------------------------------
+    def point(self, gamma: float) -> Vec3:
+        x, y, z = self._p(self._u(gamma))
+        return float(x), float(y), float(z)
+
+    def tangent(self, gamma: float) -> Vec3:
+        v = self._v(self._u(gamma))
+        n = float(np.linalg.norm(v))
+        return float(v[0] / n), float(v[1] / n), float(v[2] / n)
+
+    def curvature(self, gamma: float) -> Vec3:
+        u = self._u(gamma)
+        v, a = self._v(u), self._a(u)
+        n2 = float(v @ v)
+        k = (a - (float(v @ a) / n2) * v) / n2
+        return float(k[0]), float(k[1]), float(k[2])
+
+    def points(self, gammas: np.ndarray) -> np.ndarray:
+        g = np.asarray(gammas, dtype=float)
+        s = np.mod(g, self._length) if self.periodic else np.clip(g, 0.0, self._length)
+        return self._p(np.interp(s, self._s_table, self._u_table))  # table accuracy: for searches and plots
+
+    def arc_length(self, gamma_from: float, gamma_to: float) -> float:
+        return self.clamp(gamma_to) - self.clamp(gamma_from)
+
+    def gamma_after_arc(self, gamma_from: float, length: float) -> float:
+        return self.clamp(gamma_from + length)
+
+
+def load_waypoints(value) -> list[list[float]]:
+    """A list of [x, y, z], or a file of them (module doc), as paper-frame points."""
+    if not isinstance(value, (str, FilePath)):
+        return [list(map(float, w)) for w in value]
+    path = FilePath(value)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ValueError(f"cannot read the waypoint file {path}: {exc.strerror}") from None
+    if text.lstrip().startswith("{"):
+        try:
+            doc = json.loads(text)
+        except ValueError as exc:
+            raise ValueError(f"{path}: not valid JSON ({exc})") from None
+        points = doc.get("waypoints") if isinstance(doc, dict) else None
+        if not isinstance(points, list):
+            raise ValueError(f'{path}: expected {{"waypoints": [[x, y, z], ...]}}')
+        frame = doc.get("frame", "paper")
+        if frame not in ("paper", "ned"):
+            raise ValueError(f"{path}: frame must be paper or ned, not {frame!r}")
+        points = [list(map(float, w)) for w in points]
+        return [list(flip(*w)) for w in points] if frame == "ned" else points
+    points = []
+    for number, line in enumerate(text.splitlines(), 1):
+        words = line.split("#", 1)[0].split()
+        if not words:
+            continue
+        try:
+            x, y, z = (float(w) for w in words)
+        except ValueError:
+            raise ValueError(f"{path}:{number}: expected 'x y z' in metres (paper frame, z up)") from None
+        points.append([x, y, z])
+    return points
