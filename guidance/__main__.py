@@ -61,6 +61,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--follower-timeout", type=float, default=1.0,
                     help="wall s a follower call may take before it counts as hung")
     ap.add_argument("--max-sim-time", type=float, default=600.0, help="give up after this simulated time")
+    ap.add_argument("--answer-delay-ms", type=float, default=0.0,
+                    help="wait this many wall ms before each answer (a slow companion: lockstep must not care)")
     ap.add_argument("--vehicle", default=DEFAULT_VEHICLE)
     ap.add_argument("--zenoh-connect", action="append", default=None)
     ap.add_argument("--no-zenoh", action="store_true")
@@ -136,6 +138,8 @@ def fly(args, link: OffboardLink, session, cls, given: dict, airframe, stopping:
                 flight.fail(state.t, f"simulated time limit {args.max_sim_time} s")
                 break
             answer = flight.step(state)
+            if args.answer_delay_ms > 0.0:
+                time.sleep(args.answer_delay_ms * 1e-3)
             link.reply(state, *answer)
             if status_pub is not None and state.t >= next_status:
                 next_status = state.t + STATUS_EVERY_S

@@ -14,7 +14,6 @@ from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import mavlink as M
 from quadpath_interfaces.px4 import FlightMode
 
-pytestmark = pytest.mark.integration
 
 ACCEPTED, DENIED, UNSUPPORTED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED, M.MAV_RESULT_UNSUPPORTED
 ARM, TAKEOFF, LAND, RTL = (M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND,
@@ -35,6 +34,7 @@ def test_autopilot_version_advertises_only_what_is_implemented():
         assert not cap & getattr(M, f"MAV_PROTOCOL_CAPABILITY_{bit}"), bit
 
 
+@pytest.mark.integration
 def test_commands_on_the_ground(run_dir):
     with realtime_stack(run_dir) as (stack, gcs):
         # messages on request: ACK first, then the message
@@ -90,6 +90,7 @@ def test_commands_on_the_ground(run_dir):
         assert stack.processes["autopilot"].running()
 
 
+@pytest.mark.integration
 def test_commands_in_flight(run_dir):
     with realtime_stack(run_dir, "--param", "RTL_RETURN_ALT=3") as (stack, gcs):
         gcs.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", 3.0, M.MAV_PARAM_TYPE_REAL32)

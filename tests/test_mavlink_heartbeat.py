@@ -16,7 +16,6 @@ from quadpath_interfaces.mavlink import mavlink as M
 from quadpath_interfaces.px4 import FlightMode
 from quadpath_interfaces.records import ThrustTorque
 
-pytestmark = pytest.mark.integration
 
 CUSTOM, MANUAL, STABILIZE, GUIDED, AUTO, ARMED = 1, 64, 16, 8, 4, 128
 ACCEPTED, DENIED, UNSUPPORTED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED, M.MAV_RESULT_UNSUPPORTED
@@ -46,6 +45,7 @@ def test_base_mode_follows_px4s_control_flags():
     assert heartbeat(commander).system_status == M.MAV_STATE_CRITICAL
 
 
+@pytest.mark.integration
 def test_heartbeat_content_and_rate(run_dir):
     with realtime_stack(run_dir) as (stack, gcs):
         beats = gcs.record({"HEARTBEAT"}, sim_s=5.0)["HEARTBEAT"]
@@ -69,6 +69,7 @@ def stream_position_setpoints(gcs, x: float, y: float, z: float, wall_s: float) 
         gcs.pump(0.04)
 
 
+@pytest.mark.integration
 def test_modes_by_do_set_mode_and_set_mode(run_dir):
     with realtime_stack(run_dir, "--param", "RTL_RETURN_ALT=3") as (stack, gcs):
         assert gcs.result(M.MAV_CMD_DO_SET_MODE, CUSTOM, 1, 0) == UNSUPPORTED  # MANUAL: not flown here

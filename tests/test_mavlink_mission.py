@@ -15,7 +15,6 @@ from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import mavlink as M
 from quadpath_interfaces.px4 import FlightMode
 
-pytestmark = pytest.mark.integration
 
 SQUARE = MissionPlan(((0.0, 0.0, -3.0), (6.0, 0.0, -3.0), (6.0, 6.0, -4.0), (0.0, 6.0, -3.0)))
 FIELDS = ("seq", "frame", "command", "param1", "param2", "param3", "param4", "x", "y", "z", "mission_type")
@@ -76,6 +75,7 @@ def test_mission_files_read_json_and_text(tmp_path):
     assert all(MissionItem.from_message(m).check() is None for m in items)
 
 
+@pytest.mark.integration
 def test_upload_download_and_clear(run_dir):
     items = SQUARE.items(Home())
     with realtime_stack(run_dir) as (stack, gcs):
@@ -110,6 +110,7 @@ def test_upload_download_and_clear(run_dir):
         assert download(gcs) == []
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("end", ["land", "rtl"])
 def test_auto_mission_flies_the_waypoints(run_dir, end):
     plan = MissionPlan(SQUARE.waypoints, end)

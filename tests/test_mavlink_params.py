@@ -13,7 +13,6 @@ from autopilot.params import ParamStore, decode_value, encode_value, flight_para
 from tests.mavlink_gcs import CHANGE_MODE_FLAG, NAN, Gcs, realtime_stack
 from quadpath_interfaces.mavlink import mavlink as M
 
-pytestmark = pytest.mark.integration
 
 REAL32, INT32 = M.MAV_PARAM_TYPE_REAL32, M.MAV_PARAM_TYPE_INT32
 REQUIRED = ("QP_ROLL_KP", "QP_PITCH_KD", "QP_YAW_KI", "QP_ALT_KP", "QP_ALT_IMAX", "QP_VEL_KP", "QP_POS_KP",
@@ -51,6 +50,7 @@ def read_list(gcs: Gcs) -> dict[str, object]:
     return values
 
 
+@pytest.mark.integration
 def test_list_read_and_set(run_dir):
     with realtime_stack(run_dir) as (stack, gcs):
         values = read_list(gcs)
@@ -109,6 +109,7 @@ def test_list_read_and_set(run_dir):
         assert len(read_list(gcs)) == count  # unchanged, and a list is answered again
 
 
+@pytest.mark.integration
 def test_a_gain_change_takes_effect_in_flight(run_dir):
     """QP_POS_KP turns position error into velocity demand: at 0 a reposition goes nowhere, put back
     it flies there at once."""

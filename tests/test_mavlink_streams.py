@@ -18,7 +18,6 @@ from tests.mavlink_gcs import Gcs, realtime_stack
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import mavlink as M
 
-pytestmark = pytest.mark.integration
 
 ACCEPTED = M.MAV_RESULT_ACCEPTED
 SET_INTERVAL, GET_INTERVAL = M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAV_CMD_GET_MESSAGE_INTERVAL
@@ -53,6 +52,7 @@ def test_a_datagram_splits_into_its_frames():
     assert list(frames(b"\x00garbage")) == []
 
 
+@pytest.mark.integration
 def test_default_rates_and_health_on_each_link(run_dir):
     with realtime_stack(run_dir) as (stack, gcs):
         api = Gcs(stack.ports.api_remote)
@@ -99,6 +99,7 @@ def test_default_rates_and_health_on_each_link(run_dir):
     assert battery.voltages[0] > 3500 and battery.voltages[4] == 65535  # 4 cells, mV; unused cells UINT16_MAX
 
 
+@pytest.mark.integration
 def test_message_intervals_change_in_simulated_time(run_dir):
     with realtime_stack(run_dir) as (stack, gcs):
         attitude = M.MAVLINK_MSG_ID_ATTITUDE
@@ -135,6 +136,7 @@ def test_message_intervals_change_in_simulated_time(run_dir):
         assert gcs.result(SET_INTERVAL, attitude, -7) == M.MAV_RESULT_DENIED
 
 
+@pytest.mark.integration
 def test_timesync_is_answered_with_the_vehicle_clock(run_dir):
     with realtime_stack(run_dir) as (stack, gcs):
         gcs.mav.timesync_send(0, 123456789)
@@ -145,6 +147,7 @@ def test_timesync_is_answered_with_the_vehicle_clock(run_dir):
         assert gcs.wait_message("TIMESYNC", lambda m: m.ts1 == 987654321, wall_s=1.0) is None
 
 
+@pytest.mark.integration
 def test_the_gcs_link_tlog_reads_with_mavlogdump(run_dir):
     tlog = run_dir / "gcs.tlog"
     with realtime_stack(run_dir, "--tlog", str(tlog)) as (stack, gcs):

@@ -44,6 +44,7 @@ class FlightConfig:
     max_sim_time_s: float | None = None  # default: from the course's length
     wall_timeout_s: float | None = None
     follower_timeout_s: float = 1.0  # wall s a follower call may take before it counts as hung
+    answer_delay_ms: float = 0.0  # the guidance waits this long (wall) before each answer: a test of lockstep
 
     def course(self) -> CoursePath | None:
         """The course the guidance will fly (None for a mission: it is downloaded in flight)."""
@@ -103,7 +104,7 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
             upload_mission(mission.items(Home()), stack.ports.gcs_remote)
         g_args = ["--follower", cfg.follower, "--path", cfg.path, "--laps", str(cfg.laps), "--airframe",
                   cfg.airframe, "--record", str(record), "--max-sim-time", str(max_sim),
-                  "--follower-timeout", str(cfg.follower_timeout_s)]
+                  "--follower-timeout", str(cfg.follower_timeout_s), "--answer-delay-ms", str(cfg.answer_delay_ms)]
         g_args += [] if cfg.lockstep else ["--realtime"]
         if cfg.rate_hz:
             g_args += ["--rate-hz", str(cfg.rate_hz)]

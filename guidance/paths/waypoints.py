@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+from bisect import bisect_right
 from pathlib import Path as FilePath
 
 import numpy as np
@@ -32,6 +33,7 @@ from quadpath_interfaces.frames import flip
 DEFAULT_WAYPOINTS = ([0.0, 0.0, 3.0], [4.0, 1.0, 3.3], [6.0, 5.0, 3.8], [3.0, 8.0, 4.3], [-1.0, 7.0, 4.5],
                      [-3.0, 3.0, 4.0])
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(8)
+_GAUSS4 = tuple(zip(*(v.tolist() for v in np.polynomial.legendre.leggauss(4))))  # ample on 1/64 of a piece
 _TABLE_PER_PIECE = 64
 
 
@@ -61,7 +63,6 @@ class Waypoints(Path):
         bc = "periodic" if closed else ("not-a-knot" if len(pts) > 3 else "natural")
         self._p = CubicSpline(knots, pts, bc_type=bc, axis=0)
         self._v = self._p.derivative(1)
-        self._a = self._p.derivative(2)
         self._u_max = float(knots[-1])
         # arc length s(u) on a table: Gauss–Legendre on each sub-interval
         u = np.concatenate([np.linspace(k0, k1, _TABLE_PER_PIECE, endpoint=False) for k0, k1 in
@@ -71,6 +72,12 @@ class Waypoints(Path):
         speed = np.linalg.norm(self._v(nodes.ravel()), axis=1).reshape(nodes.shape)
         s = np.concatenate(([0.0], np.cumsum((speed * _GAUSS_W[None, :]).sum(axis=1) * half)))
         self._u_table, self._s_table = u, s
+        self._u_list, self._s_list = [float(x) for x in u], [float(x) for x in s]
+        self._knots = [float(k) for k in knots]
+        # per piece and axis: (c3, c2, c1, c0) of the cubic in (u − knot)
+        self._coef = [tuple(tuple(float(self._p.c[k, i, axis]) for k in range(4)) for axis in range(3))
+                      for i in range(len(knots) - 1)]
+        self._last_gamma, self._last_u = math.nan, 0.0
         self._length = float(s[-1])
         super().__init__(0.0, self._length)
         self.waypoint_gammas = tuple(float(np.interp(k, u, s)) for k in knots)
@@ -81,46 +88,78 @@ class Waypoints(Path):
         return self._length
 
     # --- arc-length re-parametrisation --------------------------------------------------------------
-    def _u(self, gamma: float) -> float:
-        s = gamma % self._length if self.periodic else min(max(gamma, 0.0), self._length)
-        u = float(np.interp(s, self._s_table, self._u_table))
-        i = int(np.searchsorted(self._s_table, s, side="right")) - 1
-        i = min(max(i, 0), len(self._u_table) - 2)
+    def _u_many(self, gammas: np.ndarray) -> np.ndarray:
+        """u(γ) for many γ: the table's guess, then Newton steps on s(u) = γ (s′(u) = ‖v(u)‖)."""
+        g = np.asarray(gammas, dtype=float)
+        s = np.mod(g, self._length) if self.periodic else np.clip(g, 0.0, self._length)
+        i = np.clip(np.searchsorted(self._s_table, s, side="right") - 1, 0, len(self._u_table) - 2)
         u0, s0 = self._u_table[i], self._s_table[i]
-        for _ in range(4):  # Newton on s(u) = s, from the table's guess; s′(u) = ‖v(u)‖
-            su = s0 + self._arc(u0, u)
-            step = (su - s) / max(float(np.linalg.norm(self._v(u))), 1e-12)
+        u = np.interp(s, self._s_table, self._u_table)
+        for _ in range(3):
+            mid, half = 0.5 * (u0 + u), 0.5 * (u - u0)
+            nodes = mid[:, None] + half[:, None] * _GAUSS_X[None, :]
+            speed = np.linalg.norm(self._v(nodes.ravel()), axis=1).reshape(nodes.shape)
+            arc = (speed * _GAUSS_W[None, :]).sum(axis=1) * half
+            u = u - (s0 + arc - s) / np.maximum(np.linalg.norm(self._v(u), axis=1), 1e-12)
+        return np.clip(u, 0.0, self._u_max)
+
+    def _u(self, gamma: float) -> float:
+        """u(γ) for one γ, in plain floats (the followers call this at 50–250 Hz): a table guess, then
+        Newton steps with a 4-point Gauss–Legendre arc from the table node; the last answer is kept,
+        as point, tangent and curvature usually ask for the same γ in turn."""
+        if gamma == self._last_gamma:
+            return self._last_u
+        s = gamma % self._length if self.periodic else min(max(gamma, 0.0), self._length)
+        i = min(max(bisect_right(self._s_list, s) - 1, 0), len(self._s_list) - 2)
+        u0, s0 = self._u_list[i], self._s_list[i]
+        u = u0 + (s - s0) * (self._u_list[i + 1] - u0) / max(self._s_list[i + 1] - s0, 1e-15)
+        for _ in range(3):
+            half, mid = 0.5 * (u - u0), 0.5 * (u + u0)
+            arc = half * sum(w * self._speed(mid + half * x) for x, w in _GAUSS4)
+            step = (s0 + arc - s) / max(self._speed(u), 1e-12)
             u -= step
             if abs(step) < 1e-13:
                 break
-        return min(max(u, 0.0), self._u_max)
+        u = min(max(u, 0.0), self._u_max)
+        self._last_gamma, self._last_u = gamma, u
+        return u
 
-    def _arc(self, u0: float, u1: float) -> float:
-        mid, half = 0.5 * (u0 + u1), 0.5 * (u1 - u0)
-        speed = np.linalg.norm(self._v(mid + half * _GAUSS_X), axis=1)
-        return float((speed * _GAUSS_W).sum() * half)
+    # --- the spline in plain floats ----------------------------------------------------------------
+    def _piece(self, u: float) -> tuple[float, tuple]:
+        i = min(max(bisect_right(self._knots, u) - 1, 0), len(self._coef) - 1)
+        return u - self._knots[i], self._coef[i]
+
+    def _eval(self, u: float, order: int) -> tuple[float, float, float]:
+        """p, p′ or p″ of the spline at u (coefficients c3 dt³ + c2 dt² + c1 dt + c0 per axis)."""
+        dt, c = self._piece(u)
+        if order == 0:
+            return tuple(((a * dt + b) * dt + e) * dt + f for a, b, e, f in c)
+        if order == 1:
+            return tuple((3.0 * a * dt + 2.0 * b) * dt + e for a, b, e, _ in c)
+        return tuple(6.0 * a * dt + 2.0 * b for a, b, _, _ in c)
+
+    def _speed(self, u: float) -> float:
+        x, y, z = self._eval(u, 1)
+        return math.sqrt(x * x + y * y + z * z)
 
     # --- the curve --------------------------------------------------------------------------------
     def point(self, gamma: float) -> Vec3:
-        x, y, z = self._p(self._u(gamma))
-        return float(x), float(y), float(z)
+        return self._eval(self._u(gamma), 0)
 
     def tangent(self, gamma: float) -> Vec3:
-        v = self._v(self._u(gamma))
-        n = float(np.linalg.norm(v))
-        return float(v[0] / n), float(v[1] / n), float(v[2] / n)
+        x, y, z = self._eval(self._u(gamma), 1)
+        n = math.sqrt(x * x + y * y + z * z)
+        return x / n, y / n, z / n
 
     def curvature(self, gamma: float) -> Vec3:
         u = self._u(gamma)
-        v, a = self._v(u), self._a(u)
-        n2 = float(v @ v)
-        k = (a - (float(v @ a) / n2) * v) / n2
-        return float(k[0]), float(k[1]), float(k[2])
+        v, a = self._eval(u, 1), self._eval(u, 2)
+        n2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+        va = (v[0] * a[0] + v[1] * a[1] + v[2] * a[2]) / n2
+        return tuple((ai - va * vi) / n2 for ai, vi in zip(a, v))
 
     def points(self, gammas: np.ndarray) -> np.ndarray:
-        g = np.asarray(gammas, dtype=float)
-        s = np.mod(g, self._length) if self.periodic else np.clip(g, 0.0, self._length)
-        return self._p(np.interp(s, self._s_table, self._u_table))  # table accuracy: for searches and plots
+        return self._p(self._u_many(gammas))
 
     def arc_length(self, gamma_from: float, gamma_to: float) -> float:
         return self.clamp(gamma_to) - self.clamp(gamma_from)

@@ -1,0 +1,142 @@
+"""Declared parameters (guidance.parameters) and the registry's meta-rule: every follower and every
+path — quadpath's and any installed plugin's — refuses a key it does not declare."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+from guidance.followers.base import FollowerParameterError
+from guidance.parameters import REQUIRED, Param, ParameterError, read_params_file, resolve, schema_of
+from guidance.paths import Helix
+from guidance.registry import (FOLLOWER_GROUP, PATH_GROUP, RegistryError, build_path, entries, follower_class,
+                               make_follower)
+from quadpath_interfaces.airframe import load_airframe
+from quadpath_interfaces.flight_record import ComputeSummary, FlightRecord, PathSpec
+
+SCHEMA = (Param("gain", 1.0, above=0.0, maximum=10.0), Param("mode", "fast", choices=("fast", "slow")),
+          Param("count", 3, minimum=1), Param("on", True), Param("points", [[0.0, 0.0, 1.0]], kind="points"))
+
+
+def test_values_convert_from_text_and_toml():
+    out = resolve(SCHEMA, {"gain": "2.5", "mode": "SLOW", "count": "4", "on": "no", "points": "[[1, 2, 3]]"}, "x")
+    assert out == {"gain": 2.5, "mode": "slow", "count": 4, "on": False, "points": [[1.0, 2.0, 3.0]]}
+    assert resolve(SCHEMA, {}, "x")["gain"] == 1.0  # the declared default
+
+
+@pytest.mark.parametrize("given,match", [
+    ({"gian": 2.0}, "unknown parameter 'gian' \\(accepted: gain, mode, count, on, points\\)"),
+    ({"gain": 0.0}, "must be greater than 0"),
+    ({"gain": 11}, "above its maximum 10"),
+    ({"gain": "fast"}, "is not a number"),
+    ({"gain": "inf"}, "must be finite"),
+    ({"mode": "medium"}, "must be one of fast, slow"),
+    ({"count": 2.5}, "whole number"),
+    ({"on": "perhaps"}, "true or false"),
+    ({"points": [[1, 2]]}, "each point is"),
+])
+def test_bad_values_are_refused_with_the_key_named(given, match):
+    with pytest.raises(ParameterError, match=match):
+        resolve(SCHEMA, given, "x")
+
+
+def test_a_required_parameter_without_value_is_named():
+    with pytest.raises(ParameterError, match="'k' has no value"):
+        resolve((Param("k"),), {}, "x")
+    assert Param("k").default is REQUIRED
+
+
+def test_a_callables_signature_declares_its_parameters():
+    def make(size=3.0, height=2, name="a", flat=False):
+        return size
+
+    schema = {p.name: p for p in schema_of(make)}
+    assert set(schema) == {"size", "height", "name", "flat"}
+    assert resolve(schema.values(), {"size": "4"}, "make") == {"size": 4.0, "height": 2, "name": "a", "flat": False}
+    with pytest.raises(ParameterError, match="unknown parameter 'sise'"):
+        resolve(schema.values(), {"sise": 4}, "make")
+
+
+def test_parameter_files(tmp_path):
+    flat = tmp_path / "flat.toml"
+    flat.write_text("lookahead_m = 0.7\n")
+    tables = tmp_path / "tables.toml"
+    tables.write_text("[common]\nv_path_mps = 0.4\n[nlgl]\nlookahead_m = 0.8\n[carrot]\ncarrot_arc_m = 1.0\n")
+    assert read_params_file(flat, "nlgl") == {"lookahead_m": 0.7}
+    assert read_params_file(tables, "nlgl") == {"v_path_mps": 0.4, "lookahead_m": 0.8}
+    bad = tmp_path / "bad.toml"
+    bad.write_text("lookahead_m = \n")
+    with pytest.raises(ParameterError, match="not valid TOML"):
+        read_params_file(bad, "nlgl")
+
+
+def test_the_built_in_defaults_are_table4():
+    nlgl = follower_class("nlgl").resolve_params({})
+    assert (nlgl["lookahead_m"], nlgl["v_path_mps"], nlgl["rate_hz"]) == (0.59, 0.5, 50.0)
+    bs = follower_class("backstepping").resolve_params({})
+    assert (bs["k1"], bs["k_gamma"], bs["rate_hz"]) == (2.0, 50.0, 250.0) and math.isnan(bs["initial_gamma_dot"])
+
+
+def test_table4_holds_no_key_its_follower_does_not_declare():
+    """A typo in the defaults file must not sit there unused."""
+    from guidance.followers.table4 import PARAMS_FILE
+
+    for name in ("nlgl", "carrot", "backstepping", "feedback-linearisation"):
+        cls = follower_class(name)
+        declared = {p.name for p in cls.schema()}
+        assert read_params_file(PARAMS_FILE, None) == {}  # no top-level keys
+        data = tomllib.loads(PARAMS_FILE.read_text())
+        assert set(data[name]) <= declared, set(data[name]) - declared
+        assert set(data["common"]) <= declared
+
+
+# --- the meta-rule, over everything registered ---------------------------------------------------------
+@pytest.mark.parametrize("name", sorted(entries(FOLLOWER_GROUP)))
+def test_every_registered_follower_refuses_unknown_parameters(name):
+    cls = follower_class(name)
+    with pytest.raises(FollowerParameterError, match="unknown parameter 'no_such_key'"):
+        cls(Helix(), {"no_such_key": 1.0}, load_airframe())
+    with pytest.raises(ParameterError, match="no_such_key"):
+        make_follower(name, Helix(), {"no_such_key": 1.0}, load_airframe())
+    assert all(p.doc for p in cls.schema()), f"{name}: every parameter says what it is"
+
+
+@pytest.mark.parametrize("name", sorted(entries(PATH_GROUP)))
+def test_every_registered_path_refuses_unknown_parameters(name):
+    with pytest.raises(ParameterError, match="unknown parameter 'no_such_key'"):
+        build_path(name, {"no_such_key": 1.0})
+
+
+def make_a_number(x=1.0):
+    return x
+
+
+def test_references_that_name_nothing_are_refused():
+    with pytest.raises(RegistryError, match="unknown follower 'nlg'.*registered: .*nlgl"):
+        follower_class("nlg")
+    with pytest.raises(RegistryError, match="cannot import"):
+        follower_class("no_such_module:Thing")
+    with pytest.raises(RegistryError, match="not a subclass"):
+        follower_class("math:pi")
+    with pytest.raises(RegistryError, match="returned float, not a guidance.api.Path"):
+        build_path("tests.test_parameters:make_a_number", {"x": 4.0})
+    assert follower_class("guidance.followers.nlgl:Nlgl") is follower_class("nlgl")
+
+
+def test_the_flight_record_round_trips(tmp_path):
+    record = FlightRecord(follower="nlgl", path="helix", path_spec=Helix().for_laps(2).spec(), lap_gamma=2 * math.pi,
+                          rate_hz=50.0, lockstep=True, phase="done", laps=2.0, params={"lookahead_m": 0.59},
+                          events={"follow": 12.5}, lap_times=[52.0, 92.4], samples=7,
+                          compute=ComputeSummary.of([1000, 2000, 3000]), gamma_final=float("nan"))
+    record.write(tmp_path / "r.json")
+    again = FlightRecord.read(tmp_path / "r.json")
+    assert again.path_spec == record.path_spec and isinstance(again.path_spec, PathSpec)
+    assert again.compute == ComputeSummary(3, 2.0, 2.0, 3.0, 3.0)
+    assert again.gamma_final is None  # NaN is not JSON: it travels as null
+    assert again.follow_started == 12.5 and again.ok
