@@ -10,8 +10,23 @@ import numpy as np
 import pytest
 
 from quadpath_interfaces.airframe import load_airframe
-from tools import experiments as ex
+from tools.experiments import run_campaigns
+from tools.experiments.base import PATH_START, TANGENT_YAW_DEG, hover_spec
+from tools.experiments.evidence import drag_airframe
+from tools.experiments.transient import (
+    TransientXCampaign,
+    TransientYawCampaign,
+    transient_start_yaw_deg,
+)
+from tools.indicators import (
+    MIN_CONVERGED_TAIL_S,
+    control_effort,
+    convergence_index,
+    distance_integral,
+    transient_indicators,
+)
 from tools.metrics import PAPER_TABLE6
+from tools.pool import Job, StackPool
 
 
 # --- eqs. (47)-(50) on synthetic series ----------------------------------------------------------
@@ -28,7 +43,7 @@ def synthetic_run():
 
 def test_indicators_of_a_converging_run_match_the_hand_derivation():
     t, d, gamma, u = synthetic_run()
-    ind = ex.transient_indicators(t + 100.0, d, gamma, u, d_ss=0.02, min_tail_s=2.0)  # t_init = 100 s
+    ind = transient_indicators(t + 100.0, d, gamma, u, d_ss=0.02, min_tail_s=2.0)  # t_init = 100 s
     assert ind.converged
     assert ind.threshold_m == pytest.approx(0.2)
     assert ind.t_conv_s == pytest.approx(7.0)  # eq. (47), measured from the run's start
@@ -44,7 +59,7 @@ def test_indicators_of_a_converging_run_match_the_hand_derivation():
 def test_a_run_that_ends_above_the_threshold_has_not_converged():
     t, d, gamma, u = synthetic_run()
     d[-1] = 0.3  # one excursion at the very end
-    ind = ex.transient_indicators(t, d, gamma, u, d_ss=0.02, min_tail_s=0.0)
+    ind = transient_indicators(t, d, gamma, u, d_ss=0.02, min_tail_s=0.0)
     assert not ind.converged
     assert ind.t_conv_s is None and ind.d_int_m_s is None and ind.c_eff_pct_per_s is None
     assert ind.gamma_conv_rad is None
@@ -53,14 +68,14 @@ def test_a_run_that_ends_above_the_threshold_has_not_converged():
 
 def test_a_crossing_too_close_to_the_end_is_not_trusted():
     t, d, _, _ = synthetic_run()
-    assert ex.convergence_index(t, d, 0.2, min_tail_s=3.0) == 7  # 10 − 7 = 3 s of tail: enough
-    assert ex.convergence_index(t, d, 0.2, min_tail_s=3.5) is None
+    assert convergence_index(t, d, 0.2, min_tail_s=3.0) == 7  # 10 − 7 = 3 s of tail: enough
+    assert convergence_index(t, d, 0.2, min_tail_s=3.5) is None
 
 
 def test_a_run_converged_from_its_first_sample():
     t, _, gamma, u = synthetic_run()
     d = np.full(11, 0.01)
-    ind = ex.transient_indicators(t, d, gamma, u, d_ss=0.02, min_tail_s=2.0)
+    ind = transient_indicators(t, d, gamma, u, d_ss=0.02, min_tail_s=2.0)
     assert ind.converged and ind.t_conv_s == 0.0 and ind.d_int_m_s == 0.0 and ind.gamma_conv_rad == 0.0
     assert ind.c_eff_pct_per_s is None  # no interval to differentiate over (the paper's x = 3 caveat)
 
@@ -68,48 +83,48 @@ def test_a_run_converged_from_its_first_sample():
 def test_uneven_steps_and_nan_distances():
     t = np.array([0.0, 1.0, 3.0, 4.0])
     d = np.array([2.0, 2.0, 0.0, 0.0])
-    assert ex.convergence_index(t, d, 1.0, min_tail_s=0.0) == 2
-    assert ex.distance_integral(t, d, 2) == pytest.approx(2.0 * 1.0 + 1.0 * 2.0)
+    assert convergence_index(t, d, 1.0, min_tail_s=0.0) == 2
+    assert distance_integral(t, d, 2) == pytest.approx(2.0 * 1.0 + 1.0 * 2.0)
     d[3] = math.nan  # a lost sample is not a converged one
-    assert ex.convergence_index(t, d, 1.0, min_tail_s=0.0) is None
+    assert convergence_index(t, d, 1.0, min_tail_s=0.0) is None
 
 
 def test_control_effort_uses_each_interval_own_length():
     t = np.array([0.0, 0.5, 2.5])
     u = np.array([[0.0] * 4, [1.0] * 4, [3.0] * 4])  # 2 %/s then 1 %/s on every motor
-    assert ex.control_effort(t, u, 0, 2) == pytest.approx(1.5)
-    assert ex.control_effort(t, u, 1, 1) is None
+    assert control_effort(t, u, 0, 2) == pytest.approx(1.5)
+    assert control_effort(t, u, 1, 1) is None
 
 
 # --- initial states -------------------------------------------------------------------------------
 def test_runs_are_specified_in_ned_from_the_paper_frame():
-    spec = ex.hover_spec("s", "nlgl", (3.0, 0.5, 3.0), 90.0, 10.0)
+    spec = hover_spec("s", "nlgl", (3.0, 0.5, 3.0), 90.0, 10.0)
     assert spec.position_ned == (3.0, -0.5, -3.0)
     assert spec.yaw_deg == -90.0
-    assert ex.TANGENT_YAW_DEG == pytest.approx(90.0)
-    assert ex.PATH_START == pytest.approx((3.0, 0.0, 3.0))
+    assert TANGENT_YAW_DEG == pytest.approx(90.0)
+    assert PATH_START == pytest.approx((3.0, 0.0, 3.0))
 
 
 def test_the_geometric_followers_start_facing_their_vtp():
     # NLGL farther than L from the path aims at the closest point, the path start (3, 0, 3)
-    assert ex.transient_start_yaw_deg("nlgl", (6.0, 0.0, 3.0)) == pytest.approx(180.0, abs=1e-6)
-    assert ex.transient_start_yaw_deg("nlgl", (0.5, 0.0, 3.0)) == pytest.approx(0.0, abs=1e-6)
+    assert transient_start_yaw_deg("nlgl", (6.0, 0.0, 3.0)) == pytest.approx(180.0, abs=1e-6)
+    assert transient_start_yaw_deg("nlgl", (0.5, 0.0, 3.0)) == pytest.approx(0.0, abs=1e-6)
     # the carrot is δ = 0.59 m of arc past the closest point: γ = 0.59 / √(3² + 1²)
     g = 0.59 / math.sqrt(10.0)
     expected = math.degrees(math.atan2(3.0 * math.sin(g), 3.0 * math.cos(g) - 6.0))
-    assert ex.transient_start_yaw_deg("carrot", (6.0, 0.0, 3.0)) == pytest.approx(expected, abs=0.05)
-    assert ex.transient_start_yaw_deg("backstepping", (6.0, 0.0, 3.0)) == 90.0
+    assert transient_start_yaw_deg("carrot", (6.0, 0.0, 3.0)) == pytest.approx(expected, abs=0.05)
+    assert transient_start_yaw_deg("backstepping", (6.0, 0.0, 3.0)) == 90.0
 
 
 def test_the_paper_sweeps():
-    assert ex.TransientXCampaign().initial_conditions() == pytest.approx([0.5 * k for k in range(1, 13)])
-    assert ex.TransientYawCampaign().initial_conditions() == pytest.approx([22.5 * k for k in range(9)])
-    assert ex.TransientXCampaign().figure_values() == (0.5, 6.0)
-    assert ex.TransientXCampaign([2.5, 3.5]).figure_values() == (2.5, 3.5)
+    assert TransientXCampaign().initial_conditions() == pytest.approx([0.5 * k for k in range(1, 13)])
+    assert TransientYawCampaign().initial_conditions() == pytest.approx([22.5 * k for k in range(9)])
+    assert TransientXCampaign().figure_values() == (0.5, 6.0)
+    assert TransientXCampaign([2.5, 3.5]).figure_values() == (2.5, 3.5)
 
 
 def test_the_drag_airframe_differs_from_table5_by_its_drag_only(tmp_path):
-    path = ex.drag_airframe(tmp_path, 0.07)
+    path = drag_airframe(tmp_path, 0.07)
     drag, base = load_airframe(path), load_airframe("table5")
     assert drag.linear_drag == (0.07, 0.07, 0.07) and base.linear_drag == (0.0, 0.0, 0.0)
     assert {k: v for k, v in drag.__dict__.items() if k not in ("linear_drag", "name")} == \
@@ -125,9 +140,9 @@ SHORT_FOLLOWERS = ["backstepping", "carrot"]
 @pytest.mark.integration
 def test_a_short_transient_x_campaign(tmp_path):
     d_ss = {f: PAPER_TABLE6[f]["mean_distance_m"] for f in SHORT_FOLLOWERS}  # no steady campaign needed
-    summary = ex.run_campaigns(["transient-x"], tmp_path, SHORT_FOLLOWERS, jobs=2,
-                               campaigns={"transient-x": ex.TransientXCampaign(SHORT_X0_M, SHORT_DURATION_S)},
-                               d_ss=d_ss)
+    summary = run_campaigns(["transient-x"], tmp_path, SHORT_FOLLOWERS, jobs=2,
+                            campaigns={"transient-x": TransientXCampaign(SHORT_X0_M, SHORT_DURATION_S)},
+                            d_ss=d_ss)
     assert summary["flown"] == ["transient-x"]
     on_disk = json.loads((tmp_path / "transient-x" / "results.json").read_text())
     assert json.loads((tmp_path / "results.json").read_text())["campaigns"]["transient-x"]["runs"] == on_disk["runs"]
@@ -138,20 +153,20 @@ def test_a_short_transient_x_campaign(tmp_path):
         ind = r["indicators"]
         for key in ("t_conv_s", "d_int_m_s", "c_eff_pct_per_s", "gamma_conv_rad", "c_eff_run_pct_per_s"):
             assert isinstance(ind[key], float) and math.isfinite(ind[key]), (r["name"], key, ind[key])
-        assert ind["converged"] and 0.0 < ind["t_conv_s"] < SHORT_DURATION_S - ex.MIN_CONVERGED_TAIL_S
+        assert ind["converged"] and 0.0 < ind["t_conv_s"] < SHORT_DURATION_S - MIN_CONVERGED_TAIL_S
         assert ind["threshold_m"] == pytest.approx(10.0 * d_ss[r["follower"]])
         assert ind["d_int_m_s"] > 0.0 and ind["c_eff_pct_per_s"] > 0.0
         # the series on disk give the same indicators: CSV and results.json tell one story
         series = np.genfromtxt(tmp_path / r["csv"], delimiter=",", names=True)
         assert series["t_s"][0] == 0.0 and series["t_s"][-1] == pytest.approx(SHORT_DURATION_S, abs=0.01)
         assert series["distance_m"][0] == pytest.approx(0.5, abs=1e-3)  # started half a metre off
-        again = ex.transient_indicators(series["t_s"], series["distance_m"], series["gamma_rad"],
-                                        np.column_stack([series[f"u_m{i}_pct"] for i in range(1, 5)]),
-                                        d_ss[r["follower"]])
+        again = transient_indicators(series["t_s"], series["distance_m"], series["gamma_rad"],
+                                     np.column_stack([series[f"u_m{i}_pct"] for i in range(1, 5)]),
+                                     d_ss[r["follower"]])
         assert again.t_conv_s == pytest.approx(ind["t_conv_s"])
         assert again.d_int_m_s == pytest.approx(ind["d_int_m_s"], rel=1e-6)
         # the start condition of §5.3: BS at 90°, the carrot facing its VTP
-        expected_yaw = ex.transient_start_yaw_deg(r["follower"], (r["value"], 0.0, 3.0))
+        expected_yaw = transient_start_yaw_deg(r["follower"], (r["value"], 0.0, 3.0))
         assert r["start_yaw_paper_deg"] == pytest.approx(expected_yaw)
     figures = on_disk["figures"]
     assert "fig08_indicators.png" in figures and len(figures) >= 4
@@ -164,11 +179,11 @@ def test_a_short_transient_x_campaign(tmp_path):
 
 @pytest.mark.integration
 def test_the_pool_survives_a_refused_run_and_stops_every_process(tmp_path):
-    bad = ex.Job("t", "nlgl", "L < 0", None, ex.hover_spec("bad", "nlgl", ex.PATH_START, 90.0, 2.0,
-                                                              {"lookahead_m": -1.0}), tmp_path / "bad")
-    good = ex.Job("t", "nlgl", "path start", None, ex.hover_spec("good", "nlgl", ex.PATH_START, 90.0, 2.0),
-                  tmp_path / "good")
-    with ex.StackPool(tmp_path / "stacks", jobs=1) as pool:
+    bad = Job("t", "nlgl", "L < 0", None, hover_spec("bad", "nlgl", PATH_START, 90.0, 2.0,
+                                                        {"lookahead_m": -1.0}), tmp_path / "bad")
+    good = Job("t", "nlgl", "path start", None, hover_spec("good", "nlgl", PATH_START, 90.0, 2.0),
+               tmp_path / "good")
+    with StackPool(tmp_path / "stacks", jobs=1) as pool:
         outcomes = pool.run([bad, good])
         stacks = pool.slots[0].started
         assert len(stacks) == 2  # the refused run's stack was replaced

@@ -5,20 +5,36 @@
 * the lockstep real-time factor of a full one-lap helix flight per follower (all three processes);
 * the cost of the GCS telemetry streams: one NLGL lap with PX4's default GCS streams and with
   HEARTBEAT only.
+
+And Table 6's computational effort for the experiments: a follower replayed on a measured lap's
+states (``Replay``) against the dynamics step (``computational_effort``).
 """
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from guidance.followers import make_follower
+from guidance.paths import path_from_description
 from quadpath_interfaces.airframe import load_airframe
+from quadpath_interfaces.records import VehicleState
+from quadpath_interfaces.truth import TruthLog
 from sitl.dynamics import Quadrotor
 from tools.flight import FlightConfig, fly
+
+if TYPE_CHECKING:
+    from tools.pool import RunOutcome
+
+COMPUTE_ROUNDS = 5  # interleaved timing rounds of every follower and the dynamics; the best one counts
+PHYSICS_BENCH_STEPS = 5000  # dynamics steps timed per round
 
 
 def physics_us_per_step(steps: int = 20000) -> float:
@@ -103,3 +119,75 @@ def run_bench(args) -> int:
     return 0 if all(v["completed"] for v in flights.values()) else 1
 
 
+# --- computational effort (Table 6, last column) ----------------------------------------------------
+@dataclass
+class Replay:
+    """The states of a measured lap, to time a follower on them in this process.  In flight the calls
+    share two cores with the simulator, the autopilot and another stack, so their timing says more
+    about the machine than about the algorithm."""
+
+    follower: str
+    params: dict
+    path_spec: dict
+    airframe: str
+    states: list
+
+    @classmethod
+    def of(cls, outcome: RunOutcome, i0: int, i1: int) -> Replay:
+        """Samples [i0, i1) of the track, from its truth log, at the follower's own rate."""
+        job, record = outcome.job, outcome.record
+        truth = TruthLog.read(job.run_dir / "truth.bin")
+        t_lo, t_hi = outcome.track.t[i0], outcome.track.t[i1 - 1]
+        rows = np.nonzero((truth["t"] >= t_lo - 1e-9) & (truth["t"] <= t_hi + 1e-9))[0]
+        sample_period = float(np.median(np.diff(truth["t"])))
+        stride = max(1, round(1.0 / (float(record["rate_hz"]) * sample_period)))
+        c = {k: truth[k] for k in ("t", "north", "east", "down", "u", "v", "w", "p", "q", "r", "roll", "pitch", "yaw")}
+        states = [VehicleState.from_ned(c["t"][i], (c["north"][i], c["east"][i], c["down"][i]),
+                                        (c["u"][i], c["v"][i], c["w"][i]), (c["p"][i], c["q"][i], c["r"][i]),
+                                        (c["roll"][i], c["pitch"][i], c["yaw"][i])) for i in rows[::stride]]
+        return cls(job.follower, record["params"], record["path_spec"], job.airframe, states)
+
+    def us_per_call(self) -> float:
+        """One pass through a fresh follower, µs per ``update``."""
+        follower = make_follower(self.follower, path_from_description(self.path_spec), self.params,
+                                 load_airframe(self.airframe))
+        follower.reset(self.states[0])
+        update = follower.update
+        gc.collect()
+        gc.disable()  # a collection in the middle of one follower's pass would be charged to it alone
+        try:
+            t0 = time.perf_counter_ns()
+            for s in self.states:
+                update(s)
+            return (time.perf_counter_ns() - t0) / len(self.states) / 1e3
+        finally:
+            gc.enable()
+
+
+def computational_effort(outcomes: list[RunOutcome], rows: dict[str, dict]) -> dict:
+    """Table 6's last column the paper's way: control time over dynamics time, normalised to NLGL.
+    The followers and the dynamics step are timed in interleaved rounds, so a busy moment of the
+    machine falls on all of them alike; each keeps its best round."""
+    replays = {o.job.follower: Replay.of(o, *rows[o.job.follower]["window"]) for o in outcomes
+               if "window" in rows.get(o.job.follower, {})}
+    best = dict.fromkeys(replays, math.inf)
+    physics_us = math.inf
+    for _ in range(COMPUTE_ROUNDS):
+        # the divisor: one 1 ms RK4 step of the vehicle dynamics, as `quadpath bench` times it
+        physics_us = min(physics_us, physics_us_per_step(PHYSICS_BENCH_STEPS))
+        for f, replay in replays.items():
+            best[f] = min(best[f], replay.us_per_call())
+    out = {"physics_us_per_step": physics_us, "rounds": COMPUTE_ROUNDS, "followers": {}}
+    for o in outcomes:
+        f = o.job.follower
+        if f not in replays:
+            continue
+        rate = float(o.record["rate_hz"])
+        out["followers"][f] = {"us_per_call": best[f], "calls_timed": len(replays[f].states), "rate_hz": rate,
+                               "us_per_sim_s": best[f] * rate, "ratio_to_dynamics": best[f] / physics_us,
+                               "in_flight_us_per_call": rows[f].get("compute_us_in_flight")}
+    base = out["followers"].get("nlgl", {}).get("us_per_call")
+    for v in out["followers"].values():
+        v["normalised"] = v["us_per_call"] / base if base else None
+    out["reference"] = "nlgl" if base else None
+    return out

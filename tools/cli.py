@@ -8,10 +8,12 @@ import logging
 import signal
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 from guidance.followers import FOLLOWERS
 from tools.flight import FlightConfig, fly, print_progress
+from tools.formatting import number
 from tools.launch import Stack, StackPorts
 from tools.mission_file import load_mission
 
@@ -97,9 +99,7 @@ def main(argv=None) -> int:
 
             return run_bench(args)
         if args.command == "experiment":
-            from tools.experiments import run_campaign
-
-            return run_campaign(args)
+            return cmd_experiment(args)
     except KeyboardInterrupt:
         print("quadpath: interrupted", file=sys.stderr)
         return 130
@@ -141,8 +141,7 @@ def cmd_fly(args) -> int:
     return 0 if metrics.get("completed") else 1
 
 
-def _fmt(v, spec: str) -> str:
-    return format(v, spec) if isinstance(v, (int, float)) else "-"
+_fmt = partial(number, missing="-")  # a terminal's empty cell is plain ASCII
 
 
 def format_metrics(m: dict) -> str:
@@ -157,10 +156,64 @@ def format_metrics(m: dict) -> str:
     paper = m.get("paper_table6")
     if paper:
         lines.append(f"{'paper':>5} {_fmt(paper['lap_time_s'], '8.2f')} {_fmt(paper['mean_distance_m'], '9.4f')} "
-                     f"{'-':>8} {_fmt(paper['mean_abs_yaw_error_deg'], '8.2f')} {_fmt(paper['mean_speed_mps'], '9.3f')}")
+                     f"{'-':>8} {_fmt(paper['mean_abs_yaw_error_deg'], '8.2f')} "
+                     f"{_fmt(paper['mean_speed_mps'], '9.3f')}")
     lines.append(f"compute {_fmt(m.get('compute_us_mean'), '.1f')} µs/call · sim {_fmt(m.get('sim_time_s'), '.1f')} s"
                  f" · wall {_fmt(m.get('wall_time_s'), '.1f')} s · {_fmt(m.get('realtime_factor'), '.1f')}× real time")
     return "\n".join(lines)
+
+
+def cmd_experiment(args) -> int:
+    """``quadpath experiment CAMPAIGN --out DIR [--followers ...] [--jobs N]``."""
+    from tools.experiments import (  # the stacks' imports, only here
+        CAMPAIGN_ORDER,
+        drop_truth_logs,
+        run_campaigns,
+    )
+
+    names = list(CAMPAIGN_ORDER) if args.campaign == "all" else [args.campaign]
+    summary = run_campaigns(names, args.out, args.followers, args.jobs, getattr(args, "log_level", "WARNING"))
+    if not getattr(args, "keep_truth", False):
+        drop_truth_logs(Path(args.out), names)
+    print_tables(summary)
+    failed = [r for c in summary["flown"] for r in summary["campaigns"][c].get("failed_runs", [])]
+    print(f"quadpath experiment {args.campaign}: {len(summary['flown'])} campaign(s), "
+          f"{summary['wall_time_s']:.0f} s wall with {args.jobs} stack(s); report: {Path(args.out) / 'report.md'}"
+          + (f"; FAILED runs: {', '.join(failed)}" if failed else ""))
+    return 1 if failed else 0
+
+
+# (key, our cell, the paper's cell) of each "ours/paper" column
+TABLE6_COLUMNS = (("lap_time_s", "7.2f", "<7.2f"), ("mean_distance_m", "9.2e", "<9.4f"),
+                  ("mean_abs_yaw_error_deg", "6.2f", "<6.2f"), ("mean_speed_mps", "6.3f", "<6.3f"),
+                  ("computational_effort", "6.2f", "<6.2f"))
+TABLE7_COLUMNS = (("mean_distance_m", "7.4f", "<7.4f"), ("mean_abs_yaw_error_deg", "7.2f", "<7.2f"),
+                  ("mean_speed_mps", "6.3f", "<6.3f"), ("gamma_travelled", "7.2f", "<7.2f"))
+
+
+def print_ours_paper(table: dict, columns) -> None:
+    for f, v in table.items():
+        o, p = v["ours"], v["paper"] or {}
+        print(f"{f:24} " + " ".join(f"{_fmt(o.get(k), ours)}/{_fmt(p.get(k), paper)}" for k, ours, paper in columns))
+
+
+def print_tables(summary: dict) -> None:
+    """Tables 6 and 7 and the transient t_conv of the campaigns this invocation flew."""
+    c = summary["campaigns"]
+    if "steady" in c and "steady" in summary["flown"]:
+        print("Table 6 (ours / paper)")
+        print(f"{'':24} {'lap s':>15} {'mean d m':>19} {'|e_psi| deg':>13} {'speed m/s':>13} {'effort':>13}")
+        print_ours_paper(c["steady"]["table6"], TABLE6_COLUMNS)
+    if "wind" in c and "wind" in summary["flown"]:
+        print("Table 7 (ours / paper)")
+        print(f"{'':24} {'mean d m':>15} {'|e_psi| deg':>15} {'speed m/s':>13} {'gamma':>15}")
+        print_ours_paper(c["wind"]["table7"], TABLE7_COLUMNS)
+    for name in ("transient-x", "transient-yaw"):
+        if name in c and name in summary["flown"]:
+            print(f"{name}: t_conv s (d_ss ours), per initial condition")
+            for f, v in c[name]["table"].items():
+                cells = [_fmt(i["t_conv_s"], '5.1f') if i else "-" for i in v["own_d_ss"]]
+                print(f"  {f:24} " + " ".join(f"{x:>5}" for x in cells))
 
 
 def cmd_up(args) -> int:

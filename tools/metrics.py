@@ -18,6 +18,7 @@ import numpy as np
 from guidance.paths import Path, path_from_description
 from quadpath_interfaces.frames import wrap_pi
 from quadpath_interfaces.truth import TruthLog
+from tools.indicators import control_effort
 
 #: the survey's Table 6 (steady state, one lap) and Table 7 (100 s of wind)
 PAPER_TABLE6 = {
@@ -83,8 +84,6 @@ class Track:
         sl = slice(i0, i1)
         if close - i0 < 1:
             return {}
-        dt = np.diff(self.t[i0:close + 1])
-        du = np.abs(np.diff(self.commands[i0:close + 1], axis=0)).sum(axis=1) / 4.0
         return {
             "lap_time_s": float(self.t[close] - self.t[i0]),
             "mean_distance_m": float(np.mean(self.distance[sl])),
@@ -93,7 +92,7 @@ class Track:
             "mean_yaw_error_deg": float(np.degrees(np.mean(self.yaw_error[sl]))),
             "mean_speed_mps": float(np.mean(self.speed[sl])),
             "gamma_travelled": float(self.gamma[close] - self.gamma[i0]),
-            "control_effort": float(np.mean(du / dt)),  # eq. (49), % per s
+            "control_effort": control_effort(self.t, self.commands, i0, close),  # eq. (49), % per s
         }
 
     def laps(self, lap_gamma: float, laps: float) -> list[dict]:
