@@ -61,7 +61,7 @@ def numpy_physics_us_per_step(steps: int = 5000) -> float:
     j = np.array(af.inertia)
 
     def f(s):
-        u, v, w, p, qq, r, phi, th, psi = s[[0, 1, 2, 6, 7, 8, 9, 10, 11]]
+        phi, th, psi = s[[9, 10, 11]]
         cf, sf, ct, st, cs, ss = np.cos(phi), np.sin(phi), np.cos(th), np.sin(th), np.cos(psi), np.sin(psi)
         rot = np.array([[cs * ct, cs * st * sf - ss * cf, cs * st * cf + ss * sf],
                         [ss * ct, ss * st * sf + cs * cf, ss * st * cf - cs * sf],

@@ -9,18 +9,29 @@ OFFBOARD).  Runs are as deterministic as separate flights, without starting any 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from guidance.paths import Helix, path_from_description
+from quadpath_interfaces.bus import (
+    guidance_run_key,
+    guidance_status_key,
+    open_session,
+    query_json,
+    sim_key,
+)
+from quadpath_interfaces.truth import TruthLog
 from tools.launch import Stack
 from tools.metrics import Track, read_json
-from quadpath_interfaces.bus import guidance_run_key, guidance_status_key, open_session, query_json, sim_key
-from quadpath_interfaces.truth import TruthLog
+
+if TYPE_CHECKING:
+    from typing_extensions import Self
 
 log = logging.getLogger(__name__)
 
@@ -75,7 +86,7 @@ class CampaignStack:
         self.session = None
         self.vehicle = self.stack.vehicle
 
-    def __enter__(self) -> "CampaignStack":
+    def __enter__(self) -> Self:
         s = self.stack
         try:
             s.start_sitl("--spawn", "0,0,0", "--airframe", self.airframe)
@@ -93,10 +104,8 @@ class CampaignStack:
 
     def __exit__(self, *exc) -> None:
         if self.session is not None:
-            try:
+            with contextlib.suppress(Exception):  # closing late must never hide the real error
                 self.session.close()
-            except Exception:  # closing late must never hide the real error
-                pass
             self.session = None
         self.stack.stop_all()
 

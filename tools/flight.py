@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -11,11 +12,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from guidance.paths import Helix
+from quadpath_interfaces.bus import guidance_status_key, open_session
+from quadpath_interfaces.geodesy import Home
 from tools.launch import Stack, StackPorts
 from tools.metrics import flight_metrics
 from tools.mission_file import load_mission, upload_mission
-from quadpath_interfaces.bus import guidance_status_key, open_session
-from quadpath_interfaces.geodesy import Home
 
 log = logging.getLogger(__name__)
 
@@ -147,11 +148,9 @@ class ProgressWatcher:
             self.report(self._status)
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # closing a zenoh session twice or late must not fail a flight
             self._sub.undeclare()
             self._session.close()
-        except Exception:  # closing a zenoh session twice or late must not fail a flight
-            pass
 
 
 def print_progress(status: dict) -> None:

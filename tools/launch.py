@@ -16,8 +16,12 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from quadpath_interfaces.mavlink import LOOPBACK
+
+if TYPE_CHECKING:
+    from typing_extensions import Self
 
 log = logging.getLogger(__name__)
 
@@ -54,7 +58,7 @@ class StackPorts:
     zenoh: int = 7447
 
     @classmethod
-    def allocate(cls) -> "StackPorts":
+    def allocate(cls) -> StackPorts:
         return cls(*(free_port() for _ in range(6)))
 
     @property
@@ -117,7 +121,7 @@ class Stack:
         self.log_level = log_level
         self.processes: dict[str, Process] = {}
 
-    def __enter__(self) -> "Stack":
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -127,12 +131,9 @@ class Stack:
         cmd = [sys.executable, "-m", module, *args, "--log-level", self.log_level]
         log_path = self.run_dir / f"{name}.log"
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        fh = open(log_path, "w")
-        try:
+        with open(log_path, "w") as fh:  # the child keeps its own descriptor
             popen = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                      env=env, start_new_session=True)
-        finally:
-            fh.close()
         proc = Process(name, popen, log_path)
         self.processes[name] = proc
         log.debug("started %s (pid %d): %s", name, proc.pid, " ".join(cmd))

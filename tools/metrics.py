@@ -99,7 +99,7 @@ class Track:
         """One entry per lap flown; a fractional last lap ends where the flight was asked to stop."""
         out = []
         start = 0
-        for k in range(1, int(math.ceil(laps - 1e-9)) + 1):
+        for k in range(1, math.ceil(laps - 1e-9) + 1):
             end = self.index_at_gamma(self.path.gamma_start + min(k, laps) * lap_gamma)
             if end is None:
                 break
@@ -122,7 +122,7 @@ def flight_metrics(truth_path, record_path, sitl_summary_path=None, wall_time_s:
     summary = read_json(sitl_summary_path) if sitl_summary_path else {}
     truth = TruthLog.read(truth_path)
     follower = record.get("follower")
-    laps_wanted = int(math.ceil(record.get("laps", 0) - 1e-9))
+    laps_wanted = math.ceil(record.get("laps", 0) - 1e-9)
     laps: list[dict] = []
     if record.get("path_spec") and "follow" in record.get("events", {}):
         path = path_from_description(record["path_spec"])

@@ -56,7 +56,7 @@ class MissionPlan:
                 x = y = 0  # lat/lon 0/0: where the vehicle is
             else:
                 lat, lon, _ = home.to_global(north, east, down)
-                x, y = int(round(lat * 1e7)), int(round(lon * 1e7))
+                x, y = round(lat * 1e7), round(lon * 1e7)
             return M.MAVLink_mission_item_int_message(*target, seq, UPLOAD_FRAME, command, int(seq == 0), 1,
                                                       p1, p2, 0.0, p4, x, y, -down, M.MAV_MISSION_TYPE_MISSION)
 
