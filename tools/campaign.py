@@ -9,18 +9,30 @@ OFFBOARD).  Runs are as deterministic as separate flights, without starting any 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from guidance.paths import Helix, path_from_description
-from tools.launch import Stack
-from tools.metrics import Track, read_json
-from quadpath_interfaces.bus import guidance_run_key, guidance_status_key, open_session, query_json, sim_key
+from guidance.paths import Helix
+from guidance.registry import build_course
+from quadpath_interfaces.bus import (
+    guidance_run_key,
+    guidance_status_key,
+    open_session,
+    query_json,
+    sim_key,
+)
+from quadpath_interfaces.flight_record import FlightRecord
 from quadpath_interfaces.truth import TruthLog
+from tools.launch import Stack
+from tools.metrics import Track
+
+if TYPE_CHECKING:
+    from typing_extensions import Self
 
 log = logging.getLogger(__name__)
 
@@ -29,7 +41,8 @@ HELIX_LAPS = 3  # path length the campaigns use (runs never fly more than this)
 
 
 def helix_description(laps: float = HELIX_LAPS) -> dict:
-    return Helix(gamma_end=2.0 * math.pi * laps + 1.0).describe()
+    """The survey's helix as a course of ``laps`` turns (its spec: the guidance and the metrics rebuild it)."""
+    return Helix().for_laps(laps).describe()
 
 
 @dataclass
@@ -51,17 +64,18 @@ class RunSpec:
 class RunResult:
     spec: RunSpec
     run_dir: Path
-    record: dict
+    record: FlightRecord
     truth: TruthLog
     track: Track | None
 
     @property
     def ok(self) -> bool:
-        return self.track is not None and self.record.get("failure") is None
+        return self.track is not None and self.record.ok
 
     @property
     def t0(self) -> float:
-        return self.record.get("events", {}).get("follow", self.truth.header.get("start_time_s", 0.0))
+        started = self.record.follow_started
+        return self.truth.header.get("start_time_s", 0.0) if started is None else started
 
 
 class CampaignStack:
@@ -75,7 +89,7 @@ class CampaignStack:
         self.session = None
         self.vehicle = self.stack.vehicle
 
-    def __enter__(self) -> "CampaignStack":
+    def __enter__(self) -> Self:
         s = self.stack
         try:
             s.start_sitl("--spawn", "0,0,0", "--airframe", self.airframe)
@@ -93,10 +107,8 @@ class CampaignStack:
 
     def __exit__(self, *exc) -> None:
         if self.session is not None:
-            try:
+            with contextlib.suppress(Exception):  # closing late must never hide the real error
                 self.session.close()
-            except Exception:  # closing late must never hide the real error
-                pass
             self.session = None
         self.stack.stop_all()
 
@@ -159,11 +171,11 @@ class CampaignStack:
                 raise TimeoutError(f"run {spec.name}: no flight record")
             time.sleep(0.02)
         self._sim("reset", {"position_ned": [0.0, 0.0, 0.0], "log": ""})  # close this run's truth log
-        record = read_json(record_path)
+        record = FlightRecord.read(record_path)
         truth = TruthLog.read(truth_path)
         track = None
-        if "follow" in record.get("events", {}):
-            t0 = record["events"]["follow"]
-            track = Track(truth, path_from_description(record["path_spec"]), t0, t0 + spec.duration_s)
+        if record.follow_started is not None:
+            t0 = record.follow_started
+            track = Track(truth, build_course(record.path_spec), t0, t0 + spec.duration_s)
         (run_dir / "spec.json").write_text(json.dumps(spec.__dict__, indent=2, default=list))
         return RunResult(spec, run_dir, record, truth, track)

@@ -9,7 +9,6 @@ import sys
 from guidance.parameters import REQUIRED, Param, schema_of
 from guidance.registry import FOLLOWER_GROUP, MISSION, PATH_GROUP, RegistryError, entries, follower_class, path_factory
 
-
 DOC_WIDTH = 72
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -12,13 +13,13 @@ from pathlib import Path
 
 from guidance.paths import Path as CoursePath
 from guidance.registry import MISSION, build_path
-from tools.launch import Stack, StackPorts
-from tools.metrics import flight_metrics
-from tools.mission_file import load_mission, upload_mission
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME
 from quadpath_interfaces.bus import guidance_status_key, open_session
 from quadpath_interfaces.frames import flip, flip_yaw
 from quadpath_interfaces.geodesy import Home
+from tools.launch import Stack, StackPorts
+from tools.metrics import flight_metrics
+from tools.mission_file import load_mission, upload_mission
 
 log = logging.getLogger(__name__)
 
@@ -171,11 +172,9 @@ class ProgressWatcher:
             self.report(self._status)
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # closing a zenoh session twice or late must not fail a flight
             self._sub.undeclare()
             self._session.close()
-        except Exception:  # closing a zenoh session twice or late must not fail a flight
-            pass
 
 
 def _text(value) -> str:

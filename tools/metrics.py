@@ -21,6 +21,7 @@ from guidance.registry import build_course
 from quadpath_interfaces.flight_record import FlightRecord
 from quadpath_interfaces.frames import wrap_pi
 from quadpath_interfaces.truth import TruthLog
+from tools.indicators import control_effort
 
 #: the survey's Table 6 (steady state, one lap) and Table 7 (100 s of wind)
 PAPER_TABLE6 = {
@@ -86,8 +87,6 @@ class Track:
         sl = slice(i0, i1)
         if close - i0 < 1:
             return {}
-        dt = np.diff(self.t[i0:close + 1])
-        du = np.abs(np.diff(self.commands[i0:close + 1], axis=0)).sum(axis=1) / 4.0
         return {
             "lap_time_s": float(self.t[close] - self.t[i0]),
             "mean_distance_m": float(np.mean(self.distance[sl])),
@@ -96,14 +95,14 @@ class Track:
             "mean_yaw_error_deg": float(np.degrees(np.mean(self.yaw_error[sl]))),
             "mean_speed_mps": float(np.mean(self.speed[sl])),
             "gamma_travelled": float(self.gamma[close] - self.gamma[i0]),
-            "control_effort": float(np.mean(du / dt)),  # eq. (49), % per s
+            "control_effort": control_effort(self.t, self.commands, i0, close),  # eq. (49), % per s
         }
 
     def laps(self, lap_gamma: float, laps: float) -> list[dict]:
         """One entry per lap flown; a fractional last lap ends where the flight was asked to stop."""
         out = []
         start = 0
-        for k in range(1, int(math.ceil(laps - 1e-9)) + 1):
+        for k in range(1, math.ceil(laps - 1e-9) + 1):
             end = self.index_at_gamma(self.path.gamma_start + min(k, laps) * lap_gamma)
             if end is None:
                 break
@@ -125,7 +124,7 @@ def flight_metrics(truth_path, record_path, sitl_summary_path=None, wall_time_s:
     record = FlightRecord.read(record_path)
     summary = read_json(sitl_summary_path) if sitl_summary_path else {}
     truth = TruthLog.read(truth_path)
-    laps_wanted = int(math.ceil((record.laps or 0) - 1e-9))
+    laps_wanted = math.ceil((record.laps or 0) - 1e-9)
     laps: list[dict] = []
     if record.follow_started is not None:
         path = build_course(record.path_spec)

@@ -280,7 +280,8 @@ def drag_evidence(out: Path, baseline: dict[str, dict], drag: dict[str, dict], p
     followers = [f for f in drag if f in baseline]
     printed_drag = printed_drag or {}
     metrics = (("lap_time_s", "lap time (s)", False), ("mean_speed_mps", "mean speed (m/s)", False),
-               ("mean_distance_m", "mean distance (m)", True), ("mean_abs_yaw_error_deg", "mean |yaw error| (deg)", False))
+               ("mean_distance_m", "mean distance (m)", True),
+               ("mean_abs_yaw_error_deg", "mean |yaw error| (deg)", False))
     bars = [("ours, no drag", baseline, {"alpha": 0.4}),
             (f"ours, drag {drag_n_per_mps:g} N/(m/s)", drag, {}),
             ("ours, drag + printed reading (errata 3, 11)", printed_drag, {"edgecolor": "black", "hatch": ".."}),
@@ -290,7 +291,7 @@ def drag_evidence(out: Path, baseline: dict[str, dict], drag: dict[str, dict], p
     x = np.arange(len(followers))
     for ax, (key, name, log) in zip(axes.flat, metrics):
         shown = []
-        for j, (text, rows, style) in enumerate(bars):
+        for j, (_label, rows, style) in enumerate(bars):
             for i, f in enumerate(followers):
                 if f not in rows:
                     continue
