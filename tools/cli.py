@@ -93,10 +93,14 @@ def build_parser() -> Parser:
     b.add_argument("--followers", nargs="*", default=list(FOLLOWERS))
     b.add_argument("--out", type=Path, default=Path("runs/bench"))
 
-    e = sub.add_parser("experiment", help="the paper's campaigns (Tables 6-7, Figs 7-14)")
-    e.add_argument("campaign", choices=("steady", "transient-x", "transient-yaw", "wind", "evidence", "all"))
+    e = sub.add_parser("experiment", help="the paper's campaigns (Tables 6-7, Figs 7-14), or the leaderboard")
+    e.add_argument("campaign", choices=("steady", "transient-x", "transient-yaw", "wind", "evidence", "all",
+                                        "leaderboard"))
     e.add_argument("--out", type=Path, required=True)
-    e.add_argument("--followers", nargs="*", default=list(FOLLOWERS))
+    e.add_argument("--followers", nargs="*",
+                   help="default: the survey's four (the leaderboard: every registered follower)")
+    e.add_argument("--paths", nargs="*", help="leaderboard: the paths (default: every built-in path)")
+    e.add_argument("--seeds", nargs="*", type=int, help="leaderboard: the wind seeds (default 1 2)")
     e.add_argument("--jobs", type=int, default=2, help="stacks run side by side")
     e.add_argument("--keep-truth", action="store_true", help="keep every run's truth log (3.5 MB each)")
     return ap
@@ -217,8 +221,11 @@ def cmd_experiment(args) -> int:
         run_campaigns,
     )
 
+    if args.campaign == "leaderboard":
+        return cmd_leaderboard(args)
     names = list(CAMPAIGN_ORDER) if args.campaign == "all" else [args.campaign]
-    summary = run_campaigns(names, args.out, args.followers, args.jobs, getattr(args, "log_level", "WARNING"))
+    summary = run_campaigns(names, args.out, args.followers or list(FOLLOWERS), args.jobs,
+                            getattr(args, "log_level", "WARNING"))
     if not getattr(args, "keep_truth", False):
         drop_truth_logs(Path(args.out), names)
     print_tables(summary)
@@ -241,6 +248,27 @@ def print_ours_paper(table: dict, columns) -> None:
     for f, v in table.items():
         o, p = v["ours"], v["paper"] or {}
         print(f"{f:24} " + " ".join(f"{_fmt(o.get(k), ours)}/{_fmt(p.get(k), paper)}" for k, ours, paper in columns))
+
+
+def cmd_leaderboard(args) -> int:
+    from tools.experiments.leaderboard import PATHS, WIND_SEEDS, LeaderboardCampaign, run_leaderboard
+
+    try:
+        campaign = LeaderboardCampaign(tuple(args.paths or PATHS), tuple(args.seeds or WIND_SEEDS))
+        results = run_leaderboard(args.out, args.followers, args.jobs, getattr(args, "log_level", "WARNING"),
+                                  campaign)
+    except ValueError as exc:  # an unknown follower or path: nothing flown
+        print(f"quadpath experiment leaderboard: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{'#':>2} {'follower':<24} {'completed':>9} {'mean d m':>9} {'|yaw| °':>8} {'lap s':>7} {'µs/call':>8}")
+    for e in results["ranking"]:
+        print(f"{e['place']:>2} {e['follower']:<24} {e['completed']:>4}/{e['runs']:<4} "
+              f"{_fmt(e['mean_distance_m'], '9.4f')} {_fmt(e['mean_abs_yaw_error_deg'], '8.2f')} "
+              f"{_fmt(e['lap_time_s'], '7.1f')} {_fmt(e['compute_us_mean'], '8.0f')}")
+    report = Path(args.out) / "leaderboard" / "report.md"
+    print(f"quadpath experiment leaderboard: {len(results['rows'])} runs, {results['total_wall_time_s']:.0f} s wall "
+          f"with {args.jobs} stack(s); report: {report}")
+    return 0
 
 
 def print_tables(summary: dict) -> None:

@@ -1,9 +1,7 @@
-"""The campaigns' figures (matplotlib, Agg backend: files only, no display).
+"""The paper's campaigns' figures: Figs 7–14, the Table 6/7 comparisons and the evidence runs.
 
-Colours are the paper's (captions of Figs 8 and 11): Backstepping red, Feedback Linearisation blue,
-3D-NLGL purple, 3D Carrot-Chasing green.  Everything is in the paper's frame (x, y, z up), metres,
-seconds; every function writes one PNG and returns its path.
-"""
+Everything is in the paper's frame (x, y, z up), metres, seconds; every function writes one PNG and
+returns its path."""
 
 from __future__ import annotations
 
@@ -11,55 +9,18 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")  # before pyplot: never open a window, work without a display
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Patch
 
-FOLLOWER_LABELS = {"backstepping": "Backstepping", "feedback-linearisation": "Feedback Linearisation",
-                   "nlgl": "3D-NLGL", "carrot": "3D Carrot-Chasing"}
-FOLLOWER_COLOURS = {"backstepping": "tab:red", "feedback-linearisation": "tab:blue", "nlgl": "tab:purple",
-                    "carrot": "tab:green"}
-PATH_COLOUR = "0.35"
-DPI = 130
-LOG_SCALE_DECADES = 2.0  # a panel whose positive values span more than this many decades goes log
+from tools.plots.style import PATH_COLOUR, colour, label
+from tools.plots.style import auto_log as _auto_log
+from tools.plots.style import save as _save
+from tools.plots.style import values as _values
+
 PAPER_HATCH = "//"
 WIND_PLOT_FLOOR_M = 1e-3
 PAPER_WIND_HEADING_DEG = (math.degrees(math.pi / 8.0), math.degrees(3.0 * math.pi / 8.0))  # §5.4
-
-
-def label(follower: str) -> str:
-    return FOLLOWER_LABELS.get(follower, follower)
-
-
-def colour(follower: str) -> str:
-    return FOLLOWER_COLOURS.get(follower, "black")
-
-
-def _save(fig, out: Path) -> Path:
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=DPI, bbox_inches="tight")
-    plt.close(fig)
-    return out
-
-
-def _values(items, key: str) -> np.ndarray:
-    """``key`` of each dict (None or missing -> NaN)."""
-    out = []
-    for item in items:
-        v = item.get(key) if item else None
-        out.append(float(v) if isinstance(v, (int, float)) and v is not None else math.nan)
-    return np.array(out)
-
-
-def _auto_log(ax, values: np.ndarray) -> None:
-    positive = values[np.isfinite(values) & (values > 0)]
-    if len(positive) >= 2 and math.log10(positive.max() / positive.min()) > LOG_SCALE_DECADES:
-        ax.set_yscale("log")
-
 
 # --- 3-D trajectories -----------------------------------------------------------------------------
 @dataclass
