@@ -27,7 +27,7 @@ from guidance.offboard import LinkLost, OffboardLink
 from guidance.paths.base import Path
 from guidance.registry import build_path
 from guidance.watchdog import CallWatchdog
-from quadpath_interfaces.airframe import Airframe, load_airframe
+from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, Airframe, load_airframe
 from quadpath_interfaces.flight_record import FlightRecord
 from quadpath_interfaces.records import VehicleState
 
@@ -85,7 +85,7 @@ class LockstepClient:
     def __init__(self, connection: str = "udpin://127.0.0.1:14540", system_id: int = 1,
                  airframe: Airframe | str | None = None, connect_timeout_s: float = 30.0,
                  sample_timeout_s: float = 10.0, follower_timeout_s: float = 5.0):
-        self.airframe = load_airframe(airframe) if isinstance(airframe, str) or airframe is None else airframe
+        self.airframe = airframe if isinstance(airframe, Airframe) else load_airframe(airframe or DEFAULT_AIRFRAME)
         self.link = OffboardLink(parse_connection(connection), None, system_id, airframe=self.airframe)
         self.connect_timeout_s = connect_timeout_s
         self.sample_timeout_s = sample_timeout_s

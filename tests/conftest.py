@@ -10,6 +10,16 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 
 
+def pytest_configure(config):
+    """The ``quadpath_stack`` fixture ships with the package (entry point ``pytest11``, tools.pytest_plugin);
+    a checkout whose installed metadata predates it gets it here, so the suite never depends on that."""
+    from tools import pytest_plugin
+
+    pm = config.pluginmanager
+    if not (pm.has_plugin("quadpath") or pm.is_registered(pytest_plugin)):
+        pm.register(pytest_plugin, "quadpath")
+
+
 @pytest.fixture
 def run_dir(tmp_path, request):
     """A log folder for this test (kept by pytest under its basetemp for post-mortems)."""
