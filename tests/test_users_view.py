@@ -1,0 +1,94 @@
+"""A user's tests of their own guidance code, written as a user writes them: the ``quadpath_stack``
+fixture (quadpath's pytest plugin, entry point ``pytest11``) and ``guidance.api`` — nothing else of
+quadpath is imported here, so whatever these need, a user has."""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import pytest
+
+from guidance.api import (Follower, FollowerOutput, FollowerStatus, LockstepClient, Param, VelocityAltitudeYaw,
+                          build_path, flip, flip_yaw, unwrap_near)
+
+pytestmark = pytest.mark.integration
+
+
+class Carrot(Follower):
+    """A carrot on a string: face the path point carrot_m of arc past the closest point and fly at it."""
+
+    name = "users-carrot"
+    output = FollowerOutput.VELOCITY_ALTITUDE_YAW
+    parameters = (Param("carrot_m", 1.0, "arc from the closest point to the carrot", "m", above=0.0),
+                  Param("speed_mps", 0.5, "forward speed", "m/s", above=0.0, maximum=3.0))
+
+    def reset(self, state) -> None:
+        self._gamma, self._distance = self.path.gamma_start, None
+
+    def update(self, state) -> VelocityAltitudeYaw:
+        closest = self.path.progress(state.position, self._gamma)
+        self._gamma, self._distance = closest.gamma, closest.distance
+        x, y, z = self.path.point(self.path.gamma_after_arc(closest.gamma, self.params["carrot_m"]))
+        yaw = unwrap_near(math.atan2(y - state.y, x - state.x), state.psi)
+        return VelocityAltitudeYaw(self.params["speed_mps"], 0.0, z, yaw)
+
+    @property
+    def gamma(self) -> float:
+        return self._gamma
+
+    def status(self) -> FollowerStatus:
+        return FollowerStatus(self._gamma, self._distance)
+
+
+def below_the_start(path) -> dict:
+    """The fixture's spawn options that put the vehicle on the ground below the path start, facing along it."""
+    x, y, _ = path.point(path.gamma_start)
+    north, east, down = flip(x, y, 0.0)
+    return {"spawn": (north, east, down), "spawn_yaw_deg": math.degrees(flip_yaw(path.heading(path.gamma_start)))}
+
+
+def test_my_follower_flies_the_line(quadpath_stack):
+    path = build_path("line", {"length_m": 6.0})
+    stack = quadpath_stack(wind="none", seed=0, **below_the_start(path))
+    with LockstepClient(stack.api_url) as client:
+        record = client.fly(Carrot(path.for_laps(1), {"carrot_m": 1.0}), path, laps=1)
+    assert record.failure is None and record.phase == "done"
+    stack.wait_disarmed(timeout_sim_s=10)
+    m = stack.metrics(record)
+    assert m["completed"], m["failure"]
+    assert m["follower"] == "users-carrot" and m["path"] == "line" and m["lockstep"] is True
+    assert m["mean_distance_m"] < 0.1 and m["max_distance_m"] < 0.3  # measured 0.02 and 0.07 m
+    truth = stack.truth_log()
+    assert truth["armed"][-1] == 0.0 and truth["on_ground"][-1] == 1.0
+    assert -truth["down"].min() == pytest.approx(3.0 + 6.0 * 0.2 / math.sqrt(2.04), abs=0.15)  # the line's top
+
+
+def test_a_step_function_in_the_background_and_sim_time_waits(quadpath_stack):
+    path = build_path("line", {"direction": [1.0, 0.0, 0.0], "length_m": 3.0})  # 3 m north, 3 m up
+    stack = quadpath_stack(**below_the_start(path))
+
+    def step(state):
+        return VelocityAltitudeYaw(0.5, 0.0, 3.0, 0.0)  # forward at 0.5 m/s, 3 m up, nose north
+
+    flown: dict = {}
+
+    def pilot():
+        with LockstepClient(stack.api_url) as client:
+            flown["record"] = client.fly(step, path, laps=1)
+
+    thread = threading.Thread(target=pilot, name="pilot", daemon=True)
+    thread.start()
+    stack.wait_armed(timeout_sim_s=10)
+    assert stack.wait_altitude(2.9, 3.1, timeout_sim_s=40) == pytest.approx(3.0, abs=0.1)
+    stack.wait_mode("OFFBOARD", timeout_sim_s=60)
+    stack.wait_mode("AUTO.LAND", timeout_sim_s=30)
+    status = stack.wait_disarmed(timeout_sim_s=30)
+    assert status["landed_state"] == "ON_GROUND"
+    t = stack.sim_time
+    assert stack.wait_sim(0.5) >= t + 0.5
+    thread.join(timeout=60)
+    assert not thread.is_alive() and "record" in flown
+    m = stack.metrics(flown["record"])
+    assert m["completed"], m["failure"]
+    assert m["follower"] == "step" and m["max_distance_m"] < 0.3
