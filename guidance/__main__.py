@@ -175,6 +175,7 @@ def abandon(args, link: OffboardLink, flight: PathFlight, what: str, seconds: fl
     leave lockstep so the autopilot's offboard-loss failsafe lands the vehicle, wait until it is down,
     write the record and end the process with status 1."""
     why = f"{what} hung: no return within {args.follower_timeout:g} s"
+    log.error("follower fault: %s", why)
     flight.log.failure = f"{flight.phase.value}: {why}"
     try:
         texts = link.statustext_messages(mavlink.MAV_SEVERITY_CRITICAL, f"Guidance: {why}")

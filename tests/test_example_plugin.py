@@ -43,8 +43,9 @@ class Venv:
 
     def can_build_wheels(self) -> bool:
         """pip's editable builds with setuptools < 70.1 need the ``wheel`` package beside it."""
-        probe = "import setuptools, importlib.util as u; v = tuple(int(p) for p in setuptools.__version__.split('.')[:2]);" \
-                " raise SystemExit(0 if v >= (70, 1) or u.find_spec('wheel') else 1)"
+        probe = ("import setuptools, importlib.util as u; "
+                 "v = tuple(int(p) for p in setuptools.__version__.split('.')[:2]); "
+                 "raise SystemExit(0 if v >= (70, 1) or u.find_spec('wheel') else 1)")
         return self.run(self.python, "-c", probe, timeout=60).returncode == 0
 
     def install_editable(self, project: Path) -> None:

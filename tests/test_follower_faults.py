@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
+from quadpath_interfaces.truth import TruthLog
 from tools.cli import main as quadpath
 from tools.flight import FlightConfig, fly
-from quadpath_interfaces.truth import TruthLog
 
 pytestmark = pytest.mark.integration
 

@@ -71,8 +71,9 @@ import math
 import socket
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import pytest
 
@@ -201,7 +202,7 @@ class StackHandle:
         """The wall-clock bound of a wait of ``timeout_sim_s`` simulated seconds."""
         return 60.0 + self.wall_factor * max(timeout_sim_s, 0.0)
 
-    def wait_until(self, predicate: Callable[["StackHandle"], Any], timeout_sim_s: float, what: str = "condition",
+    def wait_until(self, predicate: Callable[[StackHandle], Any], timeout_sim_s: float, what: str = "condition",
                    wall_timeout_s: float | None = None):
         """Wait until ``predicate(handle)`` is truthy (and return it), at most ``timeout_sim_s`` of simulated
         time from the first sample seen here, and never longer than the wall bound."""
