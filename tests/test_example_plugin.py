@@ -109,9 +109,9 @@ def test_quadpath_fly_flies_the_example(venv, tmp_path, follower, path):
     assert m["completed"] is True and m["failure"] is None
     assert m["follower"] == follower and m["path"] == path
     assert len(m["laps"]) == 1
-    assert m["max_distance_m"] < 0.8  # measured: see the README's table
+    assert m["max_distance_m"] < 0.4 and m["mean_distance_m"] < 0.25  # measured 0.24 and 0.13 m
     assert m["follower_params"]["lookahead_m"] == 0.6
-    assert m["path_spec"]["params"]["size_m"] == 2.0
+    assert m["path_spec"]["params"]["size_m"] == 2.0 and m["path_spec"]["params"]["height_m"] == 0.15
 
 
 def test_the_examples_own_tests_pass_with_the_installed_pytest_plugin(venv):

@@ -24,11 +24,11 @@ class Trefoil(Path):
     parameters = (
         Param("size_m", 2.0, "outer radius of the lobes", "m", above=0.0, maximum=100.0),
         Param("altitude_m", 3.0, "h, mean height above home", "m", minimum=1.0, maximum=100.0),
-        Param("height_m", 0.25, "dz, how far it rises and falls", "m", minimum=0.0, maximum=10.0),
+        Param("height_m", 0.15, "dz, how far it rises and falls", "m", minimum=0.0, maximum=10.0),
         Param("centre", [0.0, 0.0], "[x, y] of the centre (paper frame)", "m", kind="floats"),
     )
 
-    def __init__(self, size_m: float = 2.0, altitude_m: float = 3.0, height_m: float = 0.25, centre=(0.0, 0.0)):
+    def __init__(self, size_m: float = 2.0, altitude_m: float = 3.0, height_m: float = 0.15, centre=(0.0, 0.0)):
         if not size_m > 0.0:
             raise ValueError(f"size_m must be positive, not {size_m:g}")
         if altitude_m - height_m < 0.5:
@@ -72,7 +72,7 @@ class Trefoil(Path):
                          self.h + self.dz * np.sin(3.0 * g)), axis=-1)
 
 
-def make_trefoil(size_m: float = 2.0, altitude_m: float = 3.0, height_m: float = 0.25, centre=(0.0, 0.0)) -> Trefoil:
+def make_trefoil(size_m: float = 2.0, altitude_m: float = 3.0, height_m: float = 0.15, centre=(0.0, 0.0)) -> Trefoil:
     """The same knot from a plain function: any callable returning a Path works, its keyword defaults are
     its parameters (``--path quadpath_example.paths:make_trefoil --path-set size_m=3``).  They must be
     those the Path records in ``params``: the metrics rebuild the course with them."""

@@ -32,4 +32,4 @@ def test_pursuit_flies_a_lap_of_the_trefoil(quadpath_stack):
     stack.wait_disarmed(timeout_sim_s=10)
     m = stack.metrics(record)
     assert m["completed"], m["failure"]
-    assert m["max_distance_m"] < 0.8
+    assert m["max_distance_m"] < 0.4 and m["mean_distance_m"] < 0.25  # measured 0.24 and 0.13 m
