@@ -183,9 +183,9 @@ def abandon(args, link: OffboardLink, flight: PathFlight, what: str, seconds: fl
         link.lockstep = False
         wall_end = time.monotonic() + 10.0 * args.sample_timeout
         while time.monotonic() < wall_end:
-            state = link.try_sample(args.sample_timeout)
+            link.try_sample(args.sample_timeout)  # applies what the autopilot said, sample or not
             st = link.status
-            if state is not None and not st.armed and st.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
+            if not st.armed and st.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
                 break
         flight.phase = Phase.FAILED
         if args.record:
