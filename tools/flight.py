@@ -22,6 +22,8 @@ from quadpath_interfaces.geodesy import Home
 
 log = logging.getLogger(__name__)
 
+GUIDANCE_GRACE_S = 15.0  # wall s the guidance may take to exit once the simulator has ended
+
 
 @dataclass
 class FlightConfig:
@@ -121,7 +123,10 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
                     log.error("flight exceeded %.0f s of wall time; stopping", wall_limit)
                     break
                 if not stack.processes["sitl"].running() or not stack.processes["autopilot"].running():
-                    log.error("a process of the stack stopped during the flight")
+                    # the simulator ends the run 1 s (simulated) after the disarm, which a guidance that
+                    # watched a failsafe land may see only just before: give it the time to exit
+                    if guidance.wait(GUIDANCE_GRACE_S) is None:
+                        log.error("a process of the stack stopped during the flight")
                     break
                 if watcher:
                     watcher.poll()
