@@ -179,6 +179,7 @@ def abandon(args, link: OffboardLink, flight: PathFlight, what: str, seconds: fl
     leave lockstep so the autopilot's offboard-loss failsafe lands the vehicle, wait until it is down,
     write the record and end the process with status 1."""
     why = f"{what} hung: no return within {args.follower_timeout:g} s"
+    log.error("follower fault: %s", why)
     flight.log.failure = f"{flight.phase.value}: {why}"
     try:
         texts = link.statustext_messages(mavlink.MAV_SEVERITY_CRITICAL, f"Guidance: {why}")
@@ -186,9 +187,9 @@ def abandon(args, link: OffboardLink, flight: PathFlight, what: str, seconds: fl
         link.lockstep = False
         wall_end = time.monotonic() + 10.0 * args.sample_timeout
         while time.monotonic() < wall_end:
-            state = link.try_sample(args.sample_timeout)
+            link.try_sample(args.sample_timeout)  # applies what the autopilot said, sample or not
             st = link.status
-            if state is not None and not st.armed and st.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
+            if not st.armed and st.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
                 break
         flight.phase = Phase.FAILED
         if args.record:
