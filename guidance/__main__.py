@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from guidance.flight_plan import Phase, PathFlight, flight_record
+from guidance.flight_plan import PathFlight, Phase, flight_record
 from guidance.followers.base import FollowerError
 from guidance.offboard import LinkLost, OffboardLink
 from guidance.parameters import ParameterError, parse_assignment, read_params_file

@@ -65,8 +65,18 @@ from guidance.paths.base import ClosestPoint, Path
 from guidance.registry import build_path, make_follower
 from quadpath_interfaces.airframe import Airframe
 from quadpath_interfaces.flight_record import FlightRecord, PathSpec
-from quadpath_interfaces.frames import (body_to_world, euler_to_quaternion, flip, flip_euler, flip_yaw,
-                                        quaternion_to_euler, rotation_matrix, unwrap_near, world_to_body, wrap_pi)
+from quadpath_interfaces.frames import (
+                                        body_to_world,
+                                        euler_to_quaternion,
+                                        flip,
+                                        flip_euler,
+                                        flip_yaw,
+                                        quaternion_to_euler,
+                                        rotation_matrix,
+                                        unwrap_near,
+                                        world_to_body,
+                                        wrap_pi,
+)
 from quadpath_interfaces.records import PositionYaw, ThrustTorque, VehicleState, VelocityAltitudeYaw
 
 __all__ = [

@@ -19,7 +19,7 @@ record says why and the autopilot's failsafe lands the vehicle.
 from __future__ import annotations
 
 import logging
-from typing import Callable
+from collections.abc import Callable
 
 from guidance.flight_plan import PathFlight, Phase, flight_record
 from guidance.followers.base import Follower, FollowerOutput, FollowerStatus
@@ -92,7 +92,7 @@ class LockstepClient:
         self.follower_timeout_s = follower_timeout_s
         self._connected = False
 
-    def __enter__(self) -> "LockstepClient":
+    def __enter__(self) -> LockstepClient:
         return self
 
     def __exit__(self, *exc) -> None:

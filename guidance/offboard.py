@@ -17,8 +17,14 @@ from dataclasses import dataclass, field
 
 from quadpath_interfaces.actuator_controls import to_controls
 from quadpath_interfaces.frames import quaternion_to_euler
-from quadpath_interfaces.mavlink import (CMD_LOCKSTEP_CLIENT, COMP_ONBOARD, LOOPBACK, UdpEndpoint, mavlink,
-                                         statustext_messages)
+from quadpath_interfaces.mavlink import (
+    CMD_LOCKSTEP_CLIENT,
+    COMP_ONBOARD,
+    LOOPBACK,
+    UdpEndpoint,
+    mavlink,
+    statustext_messages,
+)
 from quadpath_interfaces.px4 import FlightMode, decode_custom_mode
 from quadpath_interfaces.records import PositionYaw, ThrustTorque, VehicleState, VelocityAltitudeYaw
 

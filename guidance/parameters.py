@@ -16,9 +16,10 @@ from __future__ import annotations
 import inspect
 import json
 import math
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any
 
 try:  # Python 3.11+
     import tomllib

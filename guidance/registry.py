@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import importlib
 import logging
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from importlib.metadata import entry_points
-from typing import Any, Callable, Mapping
+from typing import Any
 
 from guidance.followers.base import Follower
 from guidance.parameters import Param, ParameterError, resolve, schema_of
@@ -119,8 +120,8 @@ def build_path(ref: str, params: Mapping[str, Any] | None = None) -> Path:
         raise ParameterError(f"path {ref}: {exc}") from None
     if not isinstance(path, Path):
         raise RegistryError(f"path {ref!r} returned {type(path).__name__}, not a guidance.api.Path")
-    if not path.params:
-        path.params = dict(values)
+    if not isinstance(factory, type) or not path.params:
+        path.params = dict(values)  # a function's spec is its own parameters: what rebuilds the path
     if ref != path.name:
         path.registered_as = ref
     return path

@@ -8,12 +8,10 @@ from __future__ import annotations
 
 import math
 import random
-import time
 
 import numpy as np
 import pytest
 
-from quadpath_interfaces.airframe import load_airframe
 from guidance.followers import follower_params, make_follower
 from guidance.followers.backstepping import (
     CONSISTENT,
@@ -30,9 +28,10 @@ from guidance.followers.backstepping import (
 )
 from guidance.followers.base import FollowerError
 from guidance.paths import Helix, Polyline
-from tests.closed_loop import fly_thrust_torque
+from quadpath_interfaces.airframe import load_airframe
 from quadpath_interfaces.frames import rotation_matrix, world_to_body, wrap_pi
 from quadpath_interfaces.records import VehicleState
+from tests.closed_loop import fly_thrust_torque
 
 AIRFRAME = load_airframe()
 GAMMA_DOT_D = 0.5 / 3.0  # eq. (45): V_path / A

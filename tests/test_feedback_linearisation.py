@@ -6,15 +6,11 @@ on the plant of sitl.dynamics."""
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
 
 from guidance.followers import follower_params
-from quadpath_interfaces.frames import unwrap_near
-
-from quadpath_interfaces.airframe import load_airframe
 from guidance.followers.base import FollowerError
 from guidance.followers.feedback_linearisation import (
     FeedbackLinearisation,
@@ -23,8 +19,10 @@ from guidance.followers.feedback_linearisation import (
 )
 from guidance.followers.fl_lie import LIE
 from guidance.paths import Helix, Polyline
-from tests.closed_loop import fly_thrust_torque
+from quadpath_interfaces.airframe import load_airframe
+from quadpath_interfaces.frames import unwrap_near
 from quadpath_interfaces.records import VehicleState
+from tests.closed_loop import fly_thrust_torque
 
 AF = load_airframe()
 M, G = AF.mass, AF.gravity

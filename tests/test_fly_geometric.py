@@ -12,10 +12,10 @@ from dataclasses import replace
 
 import pytest
 
-from tools.flight import FlightConfig, fly
-from tools.launch import Stack
 from quadpath_interfaces.bus import guidance_status_key, open_session
 from quadpath_interfaces.truth import TruthLog
+from tools.flight import FlightConfig, fly
+from tools.launch import Stack
 
 pytestmark = pytest.mark.integration
 

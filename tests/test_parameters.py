@@ -15,8 +15,15 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 from guidance.followers.base import FollowerParameterError
 from guidance.parameters import REQUIRED, Param, ParameterError, read_params_file, resolve, schema_of
 from guidance.paths import Helix
-from guidance.registry import (FOLLOWER_GROUP, PATH_GROUP, RegistryError, build_path, entries, follower_class,
-                               make_follower)
+from guidance.registry import (
+    FOLLOWER_GROUP,
+    PATH_GROUP,
+    RegistryError,
+    build_path,
+    entries,
+    follower_class,
+    make_follower,
+)
 from quadpath_interfaces.airframe import load_airframe
 from quadpath_interfaces.flight_record import ComputeSummary, FlightRecord, PathSpec
 

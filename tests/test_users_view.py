@@ -9,8 +9,18 @@ import threading
 
 import pytest
 
-from guidance.api import (Follower, FollowerOutput, FollowerStatus, LockstepClient, Param, VelocityAltitudeYaw,
-                          build_path, flip, flip_yaw, unwrap_near)
+from guidance.api import (
+    Follower,
+    FollowerOutput,
+    FollowerStatus,
+    LockstepClient,
+    Param,
+    VelocityAltitudeYaw,
+    build_path,
+    flip,
+    flip_yaw,
+    unwrap_near,
+)
 
 pytestmark = pytest.mark.integration
 

@@ -18,10 +18,11 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path as FilePath
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar
 
 from guidance.parameters import Param, ParameterError, read_params_file, resolve
 from guidance.paths.base import Path

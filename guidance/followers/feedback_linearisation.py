@@ -162,9 +162,9 @@ class FeedbackLinearisation(Follower):
         super().__init__(path, params, airframe)
         merged = self.params
         try:
-            self._radius = float(getattr(path, "radius"))
-            self._climb = float(getattr(path, "climb"))
-            self._z0 = float(getattr(path, "z0"))
+            self._radius = float(path.radius)
+            self._climb = float(path.climb)
+            self._z0 = float(path.z0)
         except (AttributeError, TypeError, ValueError):
             raise FollowerError("feedback linearisation needs a helix about the z axis (eq. 36 builds a "
                                 f"circular xy projection into its outputs); {path.name} is not one") from None

@@ -12,8 +12,8 @@ class Nlgl(GeometricFollower):
     """3D-NLGL (Algorithm 3): face the path's forward crossing of a sphere of radius L about the vehicle."""
 
     name = "nlgl"
-    parameters = (V_PATH, Param("lookahead_m", doc="L: radius of the sphere about the vehicle whose forward crossing with the path is the VTP (Algorithm 3)",
-                                unit="m", above=0.0, maximum=50.0))
+    parameters = (V_PATH, Param("lookahead_m", doc="L: the sphere about the vehicle whose forward crossing with the "
+                                                   "path is the VTP (Algorithm 3)", unit="m", above=0.0, maximum=50.0))
 
     def __init__(self, path, params=None, airframe=None):
         super().__init__(path, params, airframe)

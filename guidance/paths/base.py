@@ -93,7 +93,7 @@ class Path(ABC):
         return self.gamma_end - self.gamma_start
 
     # --- courses ----------------------------------------------------------------------------------
-    def with_gamma_end(self, gamma_end: float) -> "Path":
+    def with_gamma_end(self, gamma_end: float) -> Path:
         """The same curve over [γ_start, gamma_end] (periodic paths: p_d(γ) is defined beyond γ_end)."""
         if not self.periodic:
             raise ValueError(f"the {self.name} path is not periodic: it cannot be extended")
@@ -104,7 +104,7 @@ class Path(ABC):
         other._table = None
         return other
 
-    def for_laps(self, laps: float) -> "Path":
+    def for_laps(self, laps: float) -> Path:
         """The course the follower flies for ``laps`` laps: the laps plus a run-out (module doc)."""
         if not laps > 0.0:
             raise ValueError("laps must be positive")

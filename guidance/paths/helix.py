@@ -140,7 +140,7 @@ class Helix(Path):
             lo = hi
         return None
 
-    def for_laps(self, laps: float) -> "Helix":
+    def for_laps(self, laps: float) -> Helix:
         """``laps`` turns and one radian more (the course of every helix flight since issue 2)."""
         if not laps > 0.0:
             raise ValueError("laps must be positive")

@@ -48,7 +48,7 @@ class Polyline(Path):
         """The polyline is flown once, to its last given waypoint (the extension is to aim at)."""
         return self.gamma_end - self.extension
 
-    def for_laps(self, laps: float) -> "Polyline":
+    def for_laps(self, laps: float) -> Polyline:
         if laps > 1.0 + 1e-9:
             raise ValueError("a polyline is flown once (laps at most 1)")
         return Polyline(self.given_waypoints, self.extension + RUN_OUT_M)

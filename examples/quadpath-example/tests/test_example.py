@@ -7,10 +7,10 @@ from __future__ import annotations
 import math
 
 import pytest
-
-from guidance.api import LockstepClient, flip, flip_yaw
 from quadpath_example.follower import Pursuit
 from quadpath_example.paths import Trefoil
+
+from guidance.api import LockstepClient, flip, flip_yaw
 
 
 def test_the_trefoil_derivatives_are_those_of_its_points():
