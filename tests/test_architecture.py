@@ -75,23 +75,40 @@ def test_the_guard_catches_a_program_importing_another(tmp_path):
                                     "quadpath_interfaces/cheat.py:2 imports autopilot"]
 
 
+STARTER_WORDS = ("fly(", "Stack(", "run_campaigns(", "run_leaderboard(", "StackPool(", "CampaignStack(",
+                 "realtime_stack(", "quadpath_stack", "subprocess", "Popen(", "stack_with", "['fly'")  # the CLI's fly, as unparsed
+
+
 def integration_marks(test_file: Path) -> tuple[bool, set[str]]:
-    """(marked integration anywhere in the file, names of the test functions that start processes)."""
-    text = test_file.read_text(encoding="utf-8")
-    tree = ast.parse(text)
+    """(marked integration at module level, the test functions that start processes — directly, or
+    through a module-level function or fixture they use, transitively — and "!name" for one that is
+    marked but starts nothing)."""
+    tree = ast.parse(test_file.read_text(encoding="utf-8"))
     module_mark = any(isinstance(n, ast.Assign) and any(getattr(t, "id", "") == "pytestmark" for t in n.targets)
                       and "integration" in ast.unparse(n.value) for n in tree.body)
+    functions = {n.name: n for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
+
+    def starts(name: str, seen: set) -> bool:
+        if name in seen or name not in functions:
+            return False
+        seen.add(name)
+        node = functions[name]
+        text = ast.unparse(node)
+        if any(word in text for word in STARTER_WORDS):
+            return True
+        used = {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
+        if isinstance(node, ast.FunctionDef):
+            used |= {a.arg for a in node.args.args}  # fixtures by argument name
+        return any(starts(u, seen) for u in used if u != name)
+
     starters = set()
-    for node in tree.body:
-        if isinstance(node, ast.FunctionDef) and node.name.startswith("test_"):
-            body = ast.unparse(node)
+    for name, node in functions.items():
+        if isinstance(node, ast.FunctionDef) and name.startswith("test_"):
             marked = any("integration" in ast.unparse(d) for d in node.decorator_list)
-            uses = any(word in body for word in ("fly(", "Stack(", "run_campaigns(", "StackPool(", "realtime_stack(",
-                                                 "quadpath_stack", "subprocess", "Popen(", "stack_with"))
-            if uses:
-                starters.add(node.name)
+            if starts(name, set()):
+                starters.add(name)
             elif marked:
-                starters.add("!" + node.name)  # marked, but starts nothing
+                starters.add("!" + name)  # marked, but starts nothing
     return module_mark, starters
 
 

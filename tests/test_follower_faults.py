@@ -16,8 +16,6 @@ from quadpath_interfaces.truth import TruthLog
 from tools.cli import main as quadpath
 from tools.flight import FlightConfig, fly
 
-pytestmark = pytest.mark.integration
-
 #: a short, low line: a couple of seconds of following, then the failsafe lands from 2 m
 SHORT_LINE = {"start": [0.0, 0.0, 2.0], "length_m": 4.0}
 
@@ -58,6 +56,7 @@ def check_failed_safely(m: dict, run_dir: Path, why: str) -> None:
     assert processes_mentioning(run_dir) == []
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("follower, why", [
     ("tests.plugins.faulty:ReturnsNan", "faulty-nan.update() returned a non-finite setpoint"),
     ("tests.plugins.faulty:WrongType", "faulty-wrong-type.update() returned PositionYaw, expected VelocityAltitudeYaw"),
@@ -70,6 +69,7 @@ def test_a_faulty_follower_ends_the_flight_safely(follower, why, run_dir):
     check_failed_safely(m, run_dir, why)
 
 
+@pytest.mark.integration
 def test_quadpath_fly_exits_non_zero_when_the_follower_raises(run_dir, capsys):
     out = run_dir / "metrics.json"
     code = quadpath(["fly", "--follower", "tests.plugins.faulty:Raises", "--path", "line",
