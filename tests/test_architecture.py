@@ -75,8 +75,9 @@ def test_the_guard_catches_a_program_importing_another(tmp_path):
                                     "quadpath_interfaces/cheat.py:2 imports autopilot"]
 
 
+#: words whose presence in a test (or what it uses) means processes start; "['fly'" is the CLI's fly, unparsed
 STARTER_WORDS = ("fly(", "Stack(", "run_campaigns(", "run_leaderboard(", "StackPool(", "CampaignStack(",
-                 "realtime_stack(", "quadpath_stack", "subprocess", "Popen(", "stack_with", "['fly'")  # the CLI's fly, as unparsed
+                 "realtime_stack(", "quadpath_stack", "subprocess", "Popen(", "stack_with", "['fly'")
 
 
 def integration_marks(test_file: Path) -> tuple[bool, set[str]]:
