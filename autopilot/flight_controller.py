@@ -43,6 +43,9 @@ CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_M
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
 HIL_PERIOD_US = 4000  # nominal; the real step is read from consecutive HIL_SENSOR times
 STALLED_HEARTBEAT_S = 1.0  # wall seconds without a tick before heartbeats go out on wall time
+#: Datagrams read per link between two looks at the simulator: a flood on a link delays the next
+#: control tick by at most this many messages (the kernel drops what does not fit its buffer).
+LINK_DATAGRAMS_PER_PASS = 8
 
 
 class FlightController:
@@ -342,7 +345,7 @@ class FlightController:
                         self._on_hil(msg)
                 else:
                     link = by_sock[sock]
-                    for msg, addr in link.endpoint.receive_with_sender():
+                    for msg, addr in link.endpoint.receive_with_sender(LINK_DATAGRAMS_PER_PASS):
                         self._route(link, msg, addr)
             if self._ready_for_tick():
                 self.tick()

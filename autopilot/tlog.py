@@ -12,28 +12,18 @@ import time
 from pathlib import Path
 from typing import Iterator
 
-from quadpath_interfaces.mavlink import UdpEndpoint
+from quadpath_interfaces.mavlink import MAX_DATAGRAMS_PER_READ, UdpEndpoint, frame_length
 
 log = logging.getLogger(__name__)
 
-MAGIC_V2, MAGIC_V1 = 0xFD, 0xFE
-V2_HEADER_LEN, V1_HEADER_LEN, CRC_LEN, SIGNATURE_LEN = 10, 6, 2, 13
-INCOMPAT_SIGNED = 0x01
 TIMESTAMP = struct.Struct(">Q")
 FLUSH_EVERY_S = 1.0  # wall s: a killed process still leaves a log that reads to within a second
 
 
 def frames(data: bytes) -> Iterator[bytes]:
     """The MAVLink frames packed in one outgoing datagram (it holds whole frames only)."""
-    i, end = 0, len(data)
-    while i + 2 < end:
-        magic, payload_len = data[i], data[i + 1]
-        if magic == MAGIC_V2:
-            n = V2_HEADER_LEN + payload_len + CRC_LEN + (SIGNATURE_LEN if data[i + 2] & INCOMPAT_SIGNED else 0)
-        elif magic == MAGIC_V1:
-            n = V1_HEADER_LEN + payload_len + CRC_LEN
-        else:
-            return
+    i = 0
+    while (n := frame_length(data, i)) is not None:
         yield data[i:i + n]
         i += n
 
@@ -79,8 +69,8 @@ class RecordingEndpoint(UdpEndpoint):
             self.tlog.record_datagram(bytes(data))
         super().write(data)
 
-    def receive_with_sender(self) -> list:
-        received = super().receive_with_sender()
+    def receive_with_sender(self, max_datagrams: int = MAX_DATAGRAMS_PER_READ) -> list:
+        received = super().receive_with_sender(max_datagrams)
         for msg, _ in received:
             self.tlog.record(bytes(msg.get_msgbuf()))
         return received

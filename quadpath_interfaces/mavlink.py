@@ -34,6 +34,52 @@ COMP_SIMULATOR = 200  # as PX4's Gazebo plugin
 COMP_ONBOARD = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191, the guidance (companion computer)
 
 
+MAGIC_V2, MAGIC_V1 = mavlink.PROTOCOL_MARKER_V2, mavlink.PROTOCOL_MARKER_V1
+V2_HEADER_LEN, V1_HEADER_LEN, CRC_LEN = mavlink.HEADER_LEN_V2, mavlink.HEADER_LEN_V1, 2
+SIGNATURE_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
+INCOMPAT_SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
+
+
+def frame_length(data, i: int) -> int | None:
+    """Length of the frame starting at ``data[i]`` as its header claims; None if no magic byte (or
+    not even the header's first three bytes) is there."""
+    if i + 3 > len(data):
+        return None
+    magic, payload_len = data[i], data[i + 1]
+    if magic == MAGIC_V2:
+        return V2_HEADER_LEN + payload_len + CRC_LEN + (SIGNATURE_LEN if data[i + 2] & INCOMPAT_SIGNED else 0)
+    if magic == MAGIC_V1:
+        return V1_HEADER_LEN + payload_len + CRC_LEN
+    return None
+
+
+def split_frames(data: bytes) -> tuple[list[bytes], int]:
+    """(candidate frames, pieces of garbage) of one received datagram, cut as pymavlink's robust
+    parser cuts a stream: the bytes before a magic byte are one piece of garbage, a frame is as long
+    as its header claims (a bad one is dropped whole), a frame cut off by the datagram's end is
+    garbage, and so is a MAVLink 2 frame with incompatibility flags other than "signed"."""
+    frames, garbage, i, end = [], 0, 0, len(data)
+    while i < end:
+        if data[i] != MAGIC_V2 and data[i] != MAGIC_V1:
+            garbage += 1
+            i = _next_magic(data, i)
+            continue
+        n = frame_length(data, i)
+        if n is None or i + n > end:
+            return frames, garbage + 1
+        if data[i] == MAGIC_V2 and data[i + 2] & ~INCOMPAT_SIGNED:
+            garbage += 1
+        else:
+            frames.append(data[i:i + n])
+        i += n
+    return frames, garbage
+
+
+def _next_magic(data: bytes, start: int) -> int:
+    found = [j for j in (data.find(MAGIC_V2, start), data.find(MAGIC_V1, start)) if j >= 0]
+    return min(found) if found else len(data)
+
+
 class UdpEndpoint:
     """A UDP socket that speaks MAVLink 2 to one partner.
 
@@ -51,7 +97,6 @@ class UdpEndpoint:
         self.latch = latch
         self.partner_latched = False
         self.mav = mavlink.MAVLink(self, srcSystem=system_id, srcComponent=component_id)
-        self.mav.robust_parsing = True
         self.rx_messages = 0
         self.rx_dropped = 0
         self.tx_messages = 0
@@ -95,12 +140,12 @@ class UdpEndpoint:
         """Every message waiting on the socket, in arrival order (never blocks, never raises)."""
         return [msg for msg, _ in self.receive_with_sender()]
 
-    def receive_with_sender(self) -> list:
-        """Like ``receive``, as (message, sender address) pairs.  At most MAX_DATAGRAMS_PER_READ
-        datagrams per call: under a flood the caller's loop still runs between reads (DESIGN §9);
-        what is left stays readable for the next select."""
+    def receive_with_sender(self, max_datagrams: int = MAX_DATAGRAMS_PER_READ) -> list:
+        """Like ``receive``, as (message, sender address) pairs.  At most ``max_datagrams`` datagrams
+        per call: under a flood the caller's loop still runs between reads (DESIGN §9); what is left
+        stays readable for the next select (or is dropped by the kernel when the socket overflows)."""
         out = []
-        for _ in range(MAX_DATAGRAMS_PER_READ):
+        for _ in range(max_datagrams):
             try:
                 data, addr = self.sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
@@ -111,29 +156,33 @@ class UdpEndpoint:
                 self.remote = addr
                 self.partner_latched = True
                 log.info("%s: partner %s:%d", self.name, *addr)
-            try:
-                msgs = self.mav.parse_buffer(data) or []
-            except Exception:  # pymavlink raises on some malformed frames even when robust
-                self.rx_dropped += 1
-                msgs = []
-            if self.mav.buf_len() > 0:  # a frame cut off at the datagram's end
-                self.rx_dropped += 1
-            self._reset_parser()
-            for m in msgs:
-                if m.get_type() == "BAD_DATA" or m.get_msgId() < 0:
-                    self.rx_dropped += 1
-                else:
-                    self.rx_messages += 1
-                    out.append((m, addr))
+            for msg in self._decode_datagram(data):
+                out.append((msg, addr))
         return out
 
-    def _reset_parser(self) -> None:
-        """Each datagram holds whole frames (MAVLink over UDP): what one leaves unfinished is garbage,
-        and must not swallow the start of the next datagram."""
-        mav = self.mav
-        mav.buf, mav.buf_index = bytearray(), 0
-        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
-        mav.have_prefix_error = False
+    def _decode_datagram(self, data: bytes) -> list:
+        """The valid messages of one datagram; everything else is counted in ``rx_dropped``.
+
+        Each datagram holds whole frames (MAVLink over UDP), so it is cut into frames by their
+        headers and only those are decoded: garbage is skipped at C speed (pymavlink's robust parser
+        walks it byte by byte in Python, which let a flood of junk stall the loop), and what one
+        datagram leaves unfinished never swallows the start of the next."""
+        out = []
+        decode = self.mav.decode
+        frames, garbage = split_frames(data)
+        self.rx_dropped += garbage
+        for frame in frames:
+            try:
+                msg = decode(bytearray(frame))
+            except Exception:  # a bad CRC or length (MAVError), or pymavlink failing on odd input
+                self.rx_dropped += 1
+                continue
+            if msg.get_msgId() < 0:  # an id the dialect does not know
+                self.rx_dropped += 1
+            else:
+                self.rx_messages += 1
+                out.append(msg)
+        return out
 
     def close(self) -> None:
         self.sock.close()

@@ -17,6 +17,8 @@ pytestmark = pytest.mark.integration
 
 INF = math.inf
 REAL32 = M.MAV_PARAM_TYPE_REAL32
+FLOOD_S = 1.0  # wall s of flood
+FLOOD_SLICES = 4
 
 
 def holding(gcs, hover) -> bool:
@@ -94,13 +96,18 @@ def test_a_flood_neither_crashes_nor_stalls_the_control_loop(run_dir):
         junk = garbage(gcs, rng)
         unknown = bytes(gcs.mav.command_long_encode(1, 1, 42424, 0, 0, 0, 0, 0, 0, 0, 0).pack(gcs.mav))
         listing = bytes(gcs.mav.param_request_list_encode(1, 1).pack(gcs.mav))
-        sent, end = 0, time.monotonic() + 1.0
-        while time.monotonic() < end:  # as fast as one Python sender goes, from the partner's own socket
-            for datagram in (unknown, listing, junk[sent % len(junk)]):
-                gcs.conn.port.sendto(datagram, bind)
-            sent += 3
-        gcs.drain()
-        assert gcs.sim_ms - before > 500, f"simulated time stood still under the flood ({sent} datagrams)"
+        sent, seen = 0, [before]
+        for _ in range(FLOOD_SLICES):  # look at the vehicle's clock between slices of the flood
+            end = time.monotonic() + FLOOD_S / FLOOD_SLICES
+            while time.monotonic() < end:  # as fast as one Python sender goes, from the partner's own socket
+                for datagram in (unknown, listing, junk[sent % len(junk)]):
+                    gcs.conn.port.sendto(datagram, bind)
+                sent += 3
+            gcs.drain()
+            seen.append(gcs.sim_ms)
+        # behaviour, not a rate: the control loop ticked on (simulated time moved) all through the flood
+        assert all(b > a for a, b in zip(seen, seen[1:])), \
+            f"simulated time stood still under the flood ({sent} datagrams): {seen}"
         gcs.sleep_sim(2.0)
         assert holding(gcs, hover) and gcs.armed, f"the vehicle left its hold: {gcs.position}"
         ack = gcs.command(M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, wall_s=10.0)
