@@ -38,7 +38,6 @@ LANDED_SPEED = 0.1  # m/s: below this, and on the ground or pushing down, the ve
 LANDED_TIME = 0.5  # s the landed condition must hold
 LIFTOFF_HEIGHT = 0.1  # m above the ground altitude: airborne
 TAKEOFF_REACHED = 0.1  # m from the take-off altitude: take-off done
-FORCE_MAGIC = 21196  # ARM_DISARM param2 that forces
 
 
 class LandedState(IntEnum):

@@ -18,9 +18,8 @@ import logging
 import math
 from typing import NamedTuple
 
-from autopilot.commander import FORCE_MAGIC
-from quadpath_interfaces.frames import flip
-from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, mavlink
+from quadpath_interfaces.frames import flip, flip_yaw
+from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, FORCE_ARM_MAGIC, mavlink
 from quadpath_interfaces.px4 import FlightMode, mode_from_parts
 
 log = logging.getLogger(__name__)
@@ -152,7 +151,7 @@ class CommandHandler:
     # --- flight ---------------------------------------------------------------------------------
     def arm_disarm(self, c: Command) -> int:
         fc = self.fc
-        force = c.given(2) and int(c.p(2)) == FORCE_MAGIC
+        force = c.given(2) and int(c.p(2)) == FORCE_ARM_MAGIC
         if c.p(1) == 1.0:
             return fc.commander.arm(fc.t, fc.estimate, force)
         if c.p(1) == 0.0:
@@ -167,7 +166,7 @@ class CommandHandler:
             altitude = c.p(7) if relative else c.p(7) - fc.home.alt_m  # COMMAND_LONG: AMSL, as PX4
             if not 0.0 < altitude <= MAX_HEIGHT_M:
                 return self._deny(f"Takeoff denied: altitude {altitude:.1f} m above home")
-        yaw = -math.radians(c.p(4)) if c.given(4) else None
+        yaw = flip_yaw(math.radians(c.p(4))) if c.given(4) else None
         return fc.commander.takeoff(fc.t, fc.estimate, altitude, yaw)
 
     def land(self, c: Command) -> int:
@@ -227,7 +226,7 @@ class CommandHandler:
                 z = c.p(7) - fc.home.alt_m
             if not 0.0 <= z <= MAX_HEIGHT_M:
                 return self._deny(f"Reposition denied: altitude {z:.1f} m above home")
-        yaw = -math.radians(c.p(4)) if c.given(4) else None
+        yaw = flip_yaw(math.radians(c.p(4))) if c.given(4) else None
         return fc.commander.reposition(fc.t, fc.estimate, x, y, z, yaw)
 
     def mission_start(self, c: Command) -> int:

@@ -32,7 +32,7 @@ from autopilot.setpoints import SetpointRejected, decode_actuator_target, decode
 from autopilot.telemetry import Telemetry, heartbeat
 from quadpath_interfaces.bus import autopilot_status_key
 from quadpath_interfaces.geodesy import Home
-from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, SocketWaiter, UdpEndpoint, mavlink
+from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, COMP_SIMULATOR, SocketWaiter, UdpEndpoint, mavlink
 
 log = logging.getLogger(__name__)
 M = mavlink
@@ -331,7 +331,7 @@ class FlightController:
         self._heartbeat_to_sim()
         if self.ground_truth_hz >= 0:
             interval = -1 if self.ground_truth_hz == 0 else 1e6 / self.ground_truth_hz
-            self.hil.send(M.MAVLink_command_long_message(1, 200, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+            self.hil.send(M.MAVLink_command_long_message(1, COMP_SIMULATOR, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
                                                          M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, interval,
                                                          0, 0, 0, 0, 0))
         socks = [self.hil.sock] + [link.endpoint.sock for link in self.links]

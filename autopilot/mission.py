@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from autopilot.cascade import CascadeTarget
-from quadpath_interfaces.frames import flip
+from quadpath_interfaces.frames import flip, flip_yaw
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import mavlink
 
@@ -160,7 +160,7 @@ class MissionRunner:
         tgt[1] = tgt[1] if y is None else y
         tgt[2] = tgt[2] if z is None else z
         if math.isfinite(item.param4) and item.command == M.MAV_CMD_NAV_WAYPOINT:
-            tgt[3] = -math.radians(item.param4)
+            tgt[3] = flip_yaw(math.radians(item.param4))
         elif math.hypot(tgt[0] - s.x, tgt[1] - s.y) > FACE_DISTANCE:
             tgt[3] = math.atan2(tgt[1] - s.y, tgt[0] - s.x)
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 from quadpath_interfaces.airframe import Airframe
 from quadpath_interfaces.actuator_controls import from_controls
+from quadpath_interfaces.frames import flip_xy, flip_yaw, flip_z
 from quadpath_interfaces.mavlink import mavlink
 from quadpath_interfaces.records import ThrustTorque
 
@@ -83,15 +84,14 @@ def decode_position_target(msg) -> MotionSetpoint:
             raise SetpointRejected("velocity out of range")
     if has_rate and abs(msg.yaw_rate) > MAX_YAW_RATE:
         raise SetpointRejected("yaw rate out of range")
-    # NED/FRD -> paper frames: (x, y, z) -> (x, -y, -z), yaw -> -yaw
-    return MotionSetpoint(
-        position_xy=(msg.x, -msg.y) if pos[0] else None,
-        velocity_xy=(msg.vx, -msg.vy) if vel[0] else None,
+    return MotionSetpoint(  # NED/FRD -> paper frames
+        position_xy=flip_xy(msg.x, msg.y) if pos[0] else None,
+        velocity_xy=flip_xy(msg.vx, msg.vy) if vel[0] else None,
         velocity_frame="body" if frame == mavlink.MAV_FRAME_BODY_NED else "world",
-        altitude=-msg.z if has_z else None,
-        climb_rate=-msg.vz if has_vz else None,
-        yaw=-msg.yaw if has_yaw else None,
-        yaw_rate=-msg.yaw_rate if has_rate else None,
+        altitude=flip_z(msg.z) if has_z else None,
+        climb_rate=flip_z(msg.vz) if has_vz else None,
+        yaw=flip_yaw(msg.yaw) if has_yaw else None,
+        yaw_rate=flip_yaw(msg.yaw_rate) if has_rate else None,
     )
 
 

@@ -6,7 +6,8 @@ from __future__ import annotations
 import math
 
 from autopilot.commander import Commander
-from quadpath_interfaces.frames import euler_to_quaternion, flip, flip_euler
+from quadpath_interfaces.frames import euler_to_quaternion, flip, flip_euler, flip_xy, flip_yaw, flip_z
+from quadpath_interfaces.geodesy import course_over_ground_cdeg
 from quadpath_interfaces.mavlink import mavlink
 from quadpath_interfaces.px4 import FlightMode
 
@@ -107,14 +108,14 @@ class Telemetry:
             return None
         s = e.state
         roll, pitch, yaw = flip_euler(s.phi, s.theta, s.psi)
-        return M.MAVLink_attitude_message(self._ms, roll, pitch, yaw, s.p, -s.q, -s.r)
+        return M.MAVLink_attitude_message(self._ms, roll, pitch, yaw, *flip(s.p, s.q, s.r))
 
     def attitude_quaternion(self):
         e = self._est
         if e is None:
             return None
         s = e.state
-        return M.MAVLink_attitude_quaternion_message(self._ms, *e.quaternion, s.p, -s.q, -s.r, [0.0] * 4)
+        return M.MAVLink_attitude_quaternion_message(self._ms, *e.quaternion, *flip(s.p, s.q, s.r), [0.0] * 4)
 
     def local_position(self):
         e = self._est
@@ -130,7 +131,7 @@ class Telemetry:
         s = e.state
         lat, lon, alt = self.fc.home.to_global(*flip(s.x, s.y, s.z))
         vn, ve, vd = e.velocity_ned
-        hdg = int(round(math.degrees(-s.psi) * 100.0)) % 36000
+        hdg = int(round(math.degrees(flip_yaw(s.psi)) * 100.0)) % 36000
         return M.MAVLink_global_position_int_message(self._ms, int(round(lat * 1e7)), int(round(lon * 1e7)),
                                                      int(round(alt * 1000)), int(round(s.z * 1000)),
                                                      int(round(vn * 100)), int(round(ve * 100)),
@@ -143,7 +144,7 @@ class Telemetry:
         s = e.state
         return M.MAVLink_odometry_message(self.fc.time_us, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD,
                                           *flip(s.x, s.y, s.z), list(e.quaternion), *flip(s.u, s.v, s.w),
-                                          s.p, -s.q, -s.r, NAN_COVARIANCE, NAN_COVARIANCE, 0,
+                                          *flip(s.p, s.q, s.r), NAN_COVARIANCE, NAN_COVARIANCE, 0,
                                           M.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100)
 
     def gps_raw(self):
@@ -153,11 +154,10 @@ class Telemetry:
         s = e.state
         lat, lon, alt = self.fc.home.to_global(*flip(s.x, s.y, s.z))
         vn, ve, _ = e.velocity_ned
-        ground = math.hypot(vn, ve)
-        cog = int(round(math.degrees(math.atan2(ve, vn)) * 100)) % 36000 if ground > 0.2 else UINT16_MAX
         return M.MAVLink_gps_raw_int_message(self.fc.time_us, M.GPS_FIX_TYPE_3D_FIX, int(round(lat * 1e7)),
                                              int(round(lon * 1e7)), int(round(alt * 1000)), 80, 120,
-                                             int(round(ground * 100)), cog, 12)
+                                             int(round(math.hypot(vn, ve) * 100)), course_over_ground_cdeg(vn, ve),
+                                             12)
 
     def home_position(self):
         home = self.fc.home
@@ -179,9 +179,9 @@ class Telemetry:
         s = e.state
         vn, ve, vd = e.velocity_ned
         _, _, alt = self.fc.home.to_global(*flip(s.x, s.y, s.z))
-        hdg = int(round(math.degrees(-s.psi))) % 360
+        hdg = int(round(math.degrees(flip_yaw(s.psi)))) % 360
         throttle = int(round(sum(self.fc.motor_percent) / 4.0))
-        return M.MAVLink_vfr_hud_message(0.0, math.hypot(vn, ve), hdg, throttle, alt, -vd)
+        return M.MAVLink_vfr_hud_message(0.0, math.hypot(vn, ve), hdg, throttle, alt, flip_z(vd))
 
     def position_target(self):
         """The cascade's current target: position + yaw (type_mask 2552) or velocity + altitude + yaw (2531)."""
@@ -193,8 +193,9 @@ class Telemetry:
         else:
             mask, x, y, vx, vy = 2531, 0.0, 0.0, tgt.hx, tgt.hy
         frame = M.MAV_FRAME_BODY_NED if tgt.horizontal == "velocity-body" else M.MAV_FRAME_LOCAL_NED
-        return M.MAVLink_position_target_local_ned_message(self._ms, frame, mask, x, -y, -tgt.z,
-                                                           vx, -vy, 0.0, 0.0, 0.0, 0.0, -tgt.yaw, 0.0)
+        return M.MAVLink_position_target_local_ned_message(self._ms, frame, mask, *flip(x, y, tgt.z),
+                                                           *flip_xy(vx, vy), 0.0, 0.0, 0.0, 0.0,
+                                                           flip_yaw(tgt.yaw), 0.0)
 
     def attitude_target(self):
         last = self.fc.cascade.last

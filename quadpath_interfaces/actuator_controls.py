@@ -7,6 +7,7 @@ largest torques (``Airframe.max_torques``), controls[3] = total thrust divided b
 from __future__ import annotations
 
 from quadpath_interfaces.airframe import Airframe
+from quadpath_interfaces.frames import flip
 from quadpath_interfaces.records import ThrustTorque
 
 
@@ -24,5 +25,4 @@ def from_controls(controls, airframe: Airframe) -> ThrustTorque:
     tr, tp, ty = (min(max(v, -1.0), 1.0) for v in controls[:3])
     thrust = min(max(controls[3], 0.0), 1.0)
     mr, mp, my = airframe.max_torques
-    # FRD -> paper body: (τ_roll, τ_pitch, τ_yaw) -> (τφ, −τθ, −τψ)
-    return ThrustTorque(thrust * airframe.max_thrust, tr * mr, -tp * mp, -ty * my)
+    return ThrustTorque(thrust * airframe.max_thrust, *flip(tr * mr, tp * mp, ty * my))  # FRD -> paper body

@@ -35,6 +35,21 @@ def flip(x: float, y: float, z: float) -> tuple[float, float, float]:
     return x, -y, -z
 
 
+def flip_xy(x: float, y: float) -> tuple[float, float]:
+    """The horizontal part of ``flip``: (north, east) <-> paper (x, y), (forward, right) <-> (forward, left)."""
+    return x, -y
+
+
+def flip_z(z: float) -> float:
+    """The vertical part of ``flip``: a down component (position, velocity) <-> an up one."""
+    return -z
+
+
+def flip_yaw(yaw: float) -> float:
+    """A heading, yaw rate or yaw torque, NED/FRD <-> paper frames (its own inverse)."""
+    return -yaw
+
+
 def flip_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
     """ZYX Euler angles NED/FRD <-> paper frames (its own inverse)."""
     return roll, -pitch, -yaw

@@ -7,6 +7,16 @@ import math
 from typing import NamedTuple
 
 EARTH_RADIUS_M = 6371000.0
+COURSE_MIN_SPEED_MPS = 0.2  # slower than this a GPS's course over ground means nothing: "unknown"
+COURSE_UNKNOWN = 65535  # UINT16_MAX, the "unknown" of HIL_GPS.cog and GPS_RAW_INT.cog
+
+
+def course_over_ground_cdeg(v_north: float, v_east: float) -> int:
+    """Course over ground as HIL_GPS and GPS_RAW_INT carry it: centidegrees from north, 0..35999,
+    or COURSE_UNKNOWN below COURSE_MIN_SPEED_MPS."""
+    if math.hypot(v_north, v_east) <= COURSE_MIN_SPEED_MPS:
+        return COURSE_UNKNOWN
+    return int(round(math.degrees(math.atan2(v_east, v_north)) * 100)) % 36000
 
 
 class Home(NamedTuple):

@@ -28,6 +28,9 @@ MAX_DATAGRAMS_PER_READ = 64  # per receive call; a flood must not keep a program
 #: a setpoint carrying the sample's timestamp before the autopilot passes the tick it is due at.
 CMD_LOCKSTEP_CLIENT = mavlink.MAV_CMD_USER_1
 
+#: COMPONENT_ARM_DISARM param2 that forces arming or disarming (PX4 and ArduPilot: skip the checks).
+FORCE_ARM_MAGIC = 21196
+
 #: Component ids used by quadpath's programs.
 COMP_AUTOPILOT = mavlink.MAV_COMP_ID_AUTOPILOT1  # 1, what MAVSDK calls "has_autopilot"
 COMP_SIMULATOR = 200  # as PX4's Gazebo plugin

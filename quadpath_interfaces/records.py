@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from quadpath_interfaces.frames import body_to_world, flip, flip_euler, rotation_matrix
+from quadpath_interfaces.frames import body_to_world, flip, flip_euler, flip_xy, flip_yaw, flip_z, rotation_matrix
 
 
 class VehicleState(NamedTuple):
@@ -72,7 +72,7 @@ class VelocityAltitudeYaw(NamedTuple):
 
     def to_ned(self) -> tuple[float, float, float, float]:
         """(vx_forward, vy_right, z_down, yaw_ned)."""
-        return self.u, -self.v, -self.z, -self.yaw
+        return (*flip_xy(self.u, self.v), flip_z(self.z), flip_yaw(self.yaw))
 
 
 class PositionYaw(NamedTuple):
@@ -85,7 +85,7 @@ class PositionYaw(NamedTuple):
 
     def to_ned(self) -> tuple[float, float, float, float]:
         n, e, d = flip(self.x, self.y, self.z)
-        return n, e, d, -self.yaw
+        return n, e, d, flip_yaw(self.yaw)
 
 
 class ThrustTorque(NamedTuple):
@@ -99,4 +99,4 @@ class ThrustTorque(NamedTuple):
 
     def to_frd(self) -> tuple[float, float, float, float]:
         """(thrust, τ_roll, τ_pitch, τ_yaw) with torques about FRD axes; thrust stays a magnitude."""
-        return self.thrust, self.tau_phi, -self.tau_theta, -self.tau_psi
+        return (self.thrust, *flip(self.tau_phi, self.tau_theta, self.tau_psi))

@@ -21,6 +21,7 @@ from pathlib import Path
 from sitl.simulation import InitialState
 from sitl.wind import make_wind
 from quadpath_interfaces.bus import reply_json, sim_key
+from quadpath_interfaces.frames import flip
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +84,7 @@ def status(server) -> dict:
         "paused": server.paused,
         "armed": sim.armed,
         "on_ground": sim.quad.on_ground,
-        "position_ned": [b.x, -b.y, -b.z],
+        "position_ned": list(flip(b.x, b.y, b.z)),
         "wind": sim.wind.describe(),
         "truth_rows": server.recorder.rows,
         "finished": server.finished,

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 from quadpath_interfaces.frames import euler_to_quaternion, flip, flip_euler, rotation_matrix
-from quadpath_interfaces.geodesy import Home
+from quadpath_interfaces.geodesy import Home, course_over_ground_cdeg
 from quadpath_interfaces.mavlink import mavlink
 
 # HIL_SENSOR_UPDATED_FLAGS groups, as PX4 tests them (all bits of a group)
@@ -65,11 +65,10 @@ class SensorSuite:
                 *(int(round(a / 9.80665 * 1000.0)) for a in acc_frd)))
         if step % self.gps_every == 0:
             ground = math.hypot(vel_ned[0], vel_ned[1])
-            cog = (math.degrees(math.atan2(vel_ned[1], vel_ned[0])) % 360.0) if ground > 0.2 else None
             out.append(mavlink.MAVLink_hil_gps_message(
                 t_us, 3, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)), 30, 40,
                 int(round(ground * 100.0)), *(int(round(v * 100.0)) for v in vel_ned),
-                65535 if cog is None else int(round(cog * 100.0)) % 36000, 12, 0, 0))
+                course_over_ground_cdeg(vel_ned[0], vel_ned[1]), 12, 0, 0))
         fields = ACCEL_BITS | GYRO_BITS
         mag = (0.0, 0.0, 0.0)
         pressure = pressure_alt = temperature = 0.0

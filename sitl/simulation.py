@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from quadpath_interfaces.airframe import Airframe
 from sitl.dynamics import Quadrotor
-from quadpath_interfaces.frames import flip, flip_euler
+from quadpath_interfaces.frames import flip, flip_euler, flip_yaw
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ class Simulation:
     def place(self, initial: InitialState) -> None:
         """Move the vehicle (time keeps running: the autopilot's clock must never go back)."""
         x, y, z = flip(initial.north, initial.east, initial.down)
-        _, _, psi = flip_euler(0.0, 0.0, initial.yaw)
+        psi = flip_yaw(initial.yaw)
         if initial.airborne and z <= 0.0:
             raise ValueError("an airborne start needs an altitude above the ground (down < 0)")
         rpm = None if initial.rpm is None else [initial.rpm] * 4
@@ -99,6 +99,6 @@ class Simulation:
         roll, pitch, yaw = flip_euler(b.phi, b.theta, b.psi)
         wn, we, wd = self.wind.force(self.t - self._wind_t0)
         return (self.t, n, e, d, vn, ve, vd, roll, pitch, yaw,
-                b.p, -b.q, -b.r, b.u, -b.v, -b.w,
+                *flip(b.p, b.q, b.r), *flip(b.u, b.v, b.w),
                 *q.motors.rpm, *q.motors.command_percent, wn, we, wd,
                 1.0 if self.armed else 0.0, 1.0 if q.on_ground else 0.0)

@@ -5,13 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from quadpath_interfaces.airframe import load_airframe
+from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
 from autopilot.mixer import ThrustTorqueAllocator, mix_corrections
 from autopilot.pid import PID
 from sitl.dynamics import Quadrotor
 from tests.closed_loop import CascadeTarget, fly_cascade
 
-AF = load_airframe("table5")
+AF = load_airframe(DEFAULT_AIRFRAME)
 HOVER = {"x": 0.0, "y": 0.0, "z": 3.0, "psi": 0.0}
 
 
@@ -77,7 +77,7 @@ def test_plus_mixer_signs():
     assert (m1, m2, m3, m4) == (39.0, 41.0, 39.0, 41.0)
 
 
-@pytest.mark.parametrize("airframe", ["table5", "quadsim-x"])
+@pytest.mark.parametrize("airframe", [DEFAULT_AIRFRAME, "quadsim-x"])
 def test_mixer_inversion_recovers_thrust_and_torques(airframe):
     af = load_airframe(airframe)
     alloc = ThrustTorqueAllocator(af)

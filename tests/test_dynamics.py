@@ -5,13 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from quadpath_interfaces.airframe import load_airframe
+from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
 from sitl.dynamics import Quadrotor
 from sitl.motors import MotorSet
 from sitl.wind import PaperWind
 from quadpath_interfaces.frames import flip, flip_euler
 
-AF = load_airframe("table5")
+AF = load_airframe(DEFAULT_AIRFRAME)
 G = 9.81
 
 
@@ -126,7 +126,7 @@ def test_gyroscopic_torque_sign_is_minus_omega_cross_h():
     expected = (AF.rotor_inertia * math.pi / 30 * 0.5 * omega_r + wrench[2] + (jz - jx) * 0.5 * 0.0) / jy
     assert dq == pytest.approx(expected, rel=1e-12)
     assert expected > 0
-    printed = load_airframe("table5")
+    printed = load_airframe(DEFAULT_AIRFRAME)
     object.__setattr__(printed, "gyroscopic_sign", "paper-eq6")
     assert Quadrotor(printed).derivatives(state, Quadrotor(printed).wrench(rpm))[7] < wrench[2] / jy
 
