@@ -18,8 +18,10 @@ import logging
 import math
 from typing import NamedTuple
 
-from quadpath_interfaces.frames import flip, flip_yaw
+from quadpath_interfaces.frames import flip_xy, flip_yaw
 from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, FORCE_ARM_MAGIC, mavlink
+from quadpath_interfaces.mission_items import (GLOBAL_FRAMES, GLOBAL_RELATIVE_FRAMES, height_above_home, is_local,
+                                               north_east, xy_from_int)
 from quadpath_interfaces.px4 import FlightMode, mode_from_parts
 
 log = logging.getLogger(__name__)
@@ -39,9 +41,7 @@ MAX_RANGE_M = 50_000.0  # horizontal distance from home
 #: Commands PX4 also takes when addressed to system 0 (MR).
 BROADCAST_OK = (M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_REQUEST_PROTOCOL_VERSION)
 
-LOCAL_FRAMES = (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED)
-GLOBAL_AMSL_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
-GLOBAL_RELATIVE_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+REPOSITION_FRAMES = GLOBAL_FRAMES + (M.MAV_FRAME_LOCAL_NED,)
 
 
 class Command(NamedTuple):
@@ -65,8 +65,7 @@ def from_message(msg, link) -> Command:
     if msg.get_type() == "COMMAND_INT":
         x = float("nan") if msg.x == INT32_MAX else msg.x
         y = float("nan") if msg.y == INT32_MAX else msg.y
-        scale = 1e-4 if msg.frame in LOCAL_FRAMES else 1e-7  # local: m × 1e4, global: degE7
-        params = (msg.param1, msg.param2, msg.param3, msg.param4, x * scale, y * scale, msg.z)
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, *xy_from_int(msg.frame, x, y), msg.z)
         return Command(msg.command, params, msg.frame, link, (msg.get_srcSystem(), msg.get_srcComponent()))
     params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
     return Command(msg.command, params, None, link, (msg.get_srcSystem(), msg.get_srcComponent()))
@@ -161,9 +160,9 @@ class CommandHandler:
     def takeoff(self, c: Command) -> int:
         fc = self.fc
         altitude = None  # MIS_TAKEOFF_ALT
-        if c.given(7):
-            relative = c.frame in GLOBAL_RELATIVE_FRAMES
-            altitude = c.p(7) if relative else c.p(7) - fc.home.alt_m  # COMMAND_LONG: AMSL, as PX4
+        if c.given(7):  # AMSL unless the frame says RELATIVE_ALT (COMMAND_LONG: AMSL, as PX4)
+            frame = c.frame if c.frame in GLOBAL_RELATIVE_FRAMES else M.MAV_FRAME_GLOBAL
+            altitude = height_above_home(frame, c.p(7), fc.home)
             if not 0.0 < altitude <= MAX_HEIGHT_M:
                 return self._deny(f"Takeoff denied: altitude {altitude:.1f} m above home")
         yaw = flip_yaw(math.radians(c.p(4))) if c.given(4) else None
@@ -199,31 +198,23 @@ class CommandHandler:
         p7 altitude AMSL (relative to home in GLOBAL_RELATIVE_ALT); LOCAL_NED: x, y, z in m (NED)."""
         fc = self.fc
         frame = c.frame
-        if frame is not None and frame not in GLOBAL_AMSL_FRAMES + GLOBAL_RELATIVE_FRAMES + (M.MAV_FRAME_LOCAL_NED,):
+        if frame is not None and frame not in REPOSITION_FRAMES:
             return UNSUPPORTED
         change_mode = c.given(2) and int(c.p(2)) & M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
         if not change_mode and fc.commander.mode != FlightMode.LOITER:
             return self._deny("Reposition denied: not in Hold (set CHANGE_MODE)")
         x = y = z = None
         if c.given(5) and c.given(6):
-            if frame == M.MAV_FRAME_LOCAL_NED:
-                north, east = c.p(5), c.p(6)
-            else:
-                if not (-90.0 <= c.p(5) <= 90.0 and -180.0 <= c.p(6) <= 180.0):
-                    return self._deny("Reposition denied: latitude/longitude out of range")
-                north, east, _ = fc.home.to_local(c.p(5), c.p(6), fc.home.alt_m)
+            if not is_local(frame) and not (-90.0 <= c.p(5) <= 90.0 and -180.0 <= c.p(6) <= 180.0):
+                return self._deny("Reposition denied: latitude/longitude out of range")
+            north, east = north_east(frame, c.p(5), c.p(6), fc.home)
             if math.hypot(north, east) > MAX_RANGE_M:
                 return self._deny("Reposition denied: too far from home")
-            x, y, _ = flip(north, east, 0.0)
+            x, y = flip_xy(north, east)
         elif c.given(5) or c.given(6):
             return self._deny("Reposition denied: latitude without longitude")
         if c.given(7):
-            if frame == M.MAV_FRAME_LOCAL_NED:
-                z = -c.p(7)  # NED down -> height
-            elif frame in GLOBAL_RELATIVE_FRAMES:
-                z = c.p(7)
-            else:
-                z = c.p(7) - fc.home.alt_m
+            z = height_above_home(frame, c.p(7), fc.home)
             if not 0.0 <= z <= MAX_HEIGHT_M:
                 return self._deny(f"Reposition denied: altitude {z:.1f} m above home")
         yaw = flip_yaw(math.radians(c.p(4))) if c.given(4) else None

@@ -1,10 +1,9 @@
 """The mission: items as uploaded (MISSION_ITEM_INT), and flying them in AUTO.MISSION.
 
 Supported items: NAV_WAYPOINT, NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH, in frames GLOBAL_INT,
-GLOBAL_RELATIVE_ALT_INT (and their non-INT twins) and LOCAL_NED (x, y in m × 1e4, z down, as
-MISSION_ITEM_INT encodes it).  A waypoint is reached inside its acceptance radius (param2, else
-NAV_ACC_RAD), then held for param1 seconds; lat/lon 0/0 leaves the position free (where the vehicle
-is).  The vehicle faces the next waypoint while it flies there, as PX4's default MIS_YAWMODE does.
+GLOBAL_RELATIVE_ALT_INT (and their non-INT twins) and LOCAL_NED, read as quadpath_interfaces.mission_items
+reads them (lat/lon 0/0 leaves the position free).  A waypoint is reached inside its acceptance radius
+(param2, else NAV_ACC_RAD), then held for param1 seconds.  The vehicle faces the next waypoint while it flies there, as PX4's default MIS_YAWMODE does.
 """
 
 from __future__ import annotations
@@ -14,15 +13,14 @@ from dataclasses import dataclass
 from typing import Callable
 
 from autopilot.cascade import CascadeTarget
-from quadpath_interfaces.frames import flip, flip_yaw
+from quadpath_interfaces.frames import flip_xy, flip_yaw, flip_z
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import mavlink
+from quadpath_interfaces.mission_items import GLOBAL_FRAMES, item_position, xy_from_int, xy_to_int
 
 M = mavlink
 NAV_COMMANDS = (M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
-GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
-RELATIVE_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-MISSION_FRAMES = GLOBAL_FRAMES + RELATIVE_FRAMES + (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_MISSION)
+MISSION_FRAMES = GLOBAL_FRAMES + (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_MISSION)
 FACE_DISTANCE = 1.0  # m: closer than this, keep the heading instead of turning toward the target
 MAX_ABS_ALTITUDE_M = 10_000.0  # beyond this an item's altitude is garbage (DESIGN §9), AMSL or relative
 MAX_WAYPOINT_PARAM = 3600.0  # s of hold, m of acceptance radius: more is garbage too
@@ -49,9 +47,8 @@ class MissionItem:
     @classmethod
     def from_message(cls, msg) -> "MissionItem":
         x, y = msg.x, msg.y
-        if msg.get_type() == "MISSION_ITEM":  # float lat/lon (deprecated message): to degE7
-            x, y = (int(round(msg.x * 1e7)), int(round(msg.y * 1e7))) if msg.frame != M.MAV_FRAME_LOCAL_NED \
-                else (int(round(msg.x * 1e4)), int(round(msg.y * 1e4)))
+        if msg.get_type() == "MISSION_ITEM":  # float lat/lon or m (deprecated message): as the INT one
+            x, y = xy_to_int(msg.frame, msg.x, msg.y)
         return cls(msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1, msg.param2,
                    msg.param3, msg.param4, int(x), int(y), float(msg.z), getattr(msg, "mission_type", 0))
 
@@ -63,11 +60,10 @@ class MissionItem:
 
     def to_float_message(self, target_system: int, target_component: int):
         """The same item as MISSION_ITEM (float x/y), for a ground station that asked with MISSION_REQUEST."""
-        scale = 1e-4 if self.frame == M.MAV_FRAME_LOCAL_NED else 1e-7
+        x, y = xy_from_int(self.frame, self.x, self.y)
         return M.MAVLink_mission_item_message(target_system, target_component, self.seq, self.frame, self.command,
                                               self.current, self.autocontinue, self.param1, self.param2,
-                                              self.param3, self.param4, self.x * scale, self.y * scale, self.z,
-                                              self.mission_type)
+                                              self.param3, self.param4, x, y, self.z, self.mission_type)
 
     def check(self) -> str | None:
         """Why the autopilot cannot fly this item, or None."""
@@ -89,15 +85,9 @@ class MissionItem:
 
     def local_target(self, home: Home) -> tuple[float | None, float | None, float | None]:
         """(x, y, z) in the paper's world frame; None where the item leaves a coordinate free."""
-        if self.frame == M.MAV_FRAME_LOCAL_NED:
-            x, y, z = flip(self.x * 1e-4, self.y * 1e-4, self.z)
-            return x, y, z
-        lat, lon = self.x * 1e-7, self.y * 1e-7
-        free_xy = self.x == 0 and self.y == 0
-        alt = self.z + (home.alt_m if self.frame in RELATIVE_FRAMES else 0.0)
-        n, e, d = home.to_local(lat, lon, alt)
-        x, y, z = flip(n, e, d)
-        return (None if free_xy else x), (None if free_xy else y), (z if math.isfinite(self.z) else None)
+        north, east, down = item_position(self, home)
+        x, y = (None, None) if north is None else flip_xy(north, east)
+        return x, y, (None if down is None else flip_z(down))
 
 
 class MissionRunner:

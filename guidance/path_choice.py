@@ -17,6 +17,7 @@ from guidance.paths import Helix, Polyline
 from quadpath_interfaces.frames import flip
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import mavlink
+from quadpath_interfaces.mission_items import item_position
 
 log = logging.getLogger(__name__)
 M = mavlink
@@ -74,15 +75,6 @@ def download_mission(link, timeout_s: float = 10.0) -> list:
     return [items[seq] for seq in range(count)]
 
 
-def item_position(msg, home: Home) -> tuple[float | None, float | None, float]:
-    """A mission item's (north, east, down); north/east None where the item leaves them free."""
-    if msg.frame == M.MAV_FRAME_LOCAL_NED:
-        return msg.x * 1e-4, msg.y * 1e-4, msg.z
-    relative = msg.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-    n, e, d = home.to_local(msg.x * 1e-7, msg.y * 1e-7, msg.z + (home.alt_m if relative else 0.0))
-    return (None, None, d) if msg.x == 0 and msg.y == 0 else (n, e, d)
-
-
 def mission_polyline(items: list, home: Home) -> list[tuple[float, float, float]]:
     """The path through the mission's waypoints, paper world frame, starting above its take-off point."""
     points = []
@@ -94,8 +86,8 @@ def mission_polyline(items: list, home: Home) -> list[tuple[float, float, float]
                 takeoff_ne = (n, e)
         elif msg.command == M.MAV_CMD_NAV_WAYPOINT:
             n, e, d = item_position(msg, home)
-            if n is None:
-                raise ValueError(f"mission item {msg.seq}: a waypoint needs a position")
+            if n is None or d is None:
+                raise ValueError(f"mission item {msg.seq}: a waypoint needs a position and an altitude")
             points.append(flip(n, e, d))
     if len(points) < 2:
         raise ValueError(f"the mission has {len(points)} waypoints; a path needs at least two")
