@@ -14,6 +14,7 @@ same as Quad-Sim's unwrapped error while it also survives ψ crossing ±π betwe
 from __future__ import annotations
 
 import math
+from enum import Enum
 from typing import NamedTuple
 
 from quadpath_interfaces.airframe import Airframe
@@ -24,12 +25,18 @@ from autopilot.pid import PID
 from quadpath_interfaces.frames import wrap_pi
 
 
-class CascadeTarget(NamedTuple):
-    """What the cascade tracks, paper world frame.  ``horizontal`` says how (hx, hy) are read:
-    "position" (x, y in m, plus world-velocity feed-forward ff), "velocity-world" (ẋ, ẏ) or
-    "velocity-body" (u, v: forward and left, relative to the current heading)."""
+class Horizontal(str, Enum):
+    """How a CascadeTarget's (hx, hy) are read (the values are the status JSON's words)."""
 
-    horizontal: str
+    POSITION = "position"  # x, y in m, plus a world-velocity feed-forward ff
+    VELOCITY_WORLD = "velocity-world"  # ẋ, ẏ
+    VELOCITY_BODY = "velocity-body"  # u, v: forward and left, relative to the current heading
+
+
+class CascadeTarget(NamedTuple):
+    """What the cascade tracks, paper world frame; ``horizontal`` says how (hx, hy) are read."""
+
+    horizontal: Horizontal
     hx: float
     hy: float
     z: float  # altitude reference, m (up)
@@ -67,10 +74,10 @@ class Table3Cascade:
 
     def body_velocity_demand(self, s, target: CascadeTarget) -> tuple[float, float]:
         """(u_d, v_d): Quad-Sim's position controller rotates world errors by the measured ψ."""
-        if target.horizontal == "velocity-body":
+        if target.horizontal == Horizontal.VELOCITY_BODY:
             return target.hx, target.hy
         c, sn = math.cos(s.psi), math.sin(s.psi)
-        if target.horizontal == "position":
+        if target.horizontal == Horizontal.POSITION:
             ex = self.pos_kp * (target.hx - s.x) + target.ff_x
             ey = self.pos_kp * (target.hy - s.y) + target.ff_y
             norm = math.hypot(ex, ey)

@@ -15,13 +15,14 @@ from __future__ import annotations
 
 import logging
 import math
-from enum import IntEnum
+from enum import Enum, IntEnum
 from typing import Callable, NamedTuple
 
-from autopilot.cascade import CascadeTarget
+from autopilot.cascade import CascadeTarget, Horizontal
 from autopilot.estimator import Estimate
+from autopilot.mission import HandOver
 from autopilot.params import ParamStore
-from autopilot.setpoints import MotionSetpoint
+from autopilot.setpoints import MotionSetpoint, VelocityFrame
 from quadpath_interfaces.mavlink import mavlink
 from quadpath_interfaces.px4 import FlightMode
 from quadpath_interfaces.records import ThrustTorque
@@ -50,15 +51,27 @@ class LandedState(IntEnum):
     LANDING = 4
 
 
-class Demand(NamedTuple):
-    """What the controllers do this tick: kind is "off", "idle", "cascade" or "thrust-torque"."""
+class DemandKind(str, Enum):
+    """What the controllers do this tick."""
 
-    kind: str
+    OFF = "off"  # motors stopped
+    IDLE = "idle"  # motors at QP_IDLE_THR (armed on the ground)
+    CASCADE = "cascade"  # the Table 3 cascade tracks a CascadeTarget
+    THRUST_TORQUE = "thrust-torque"  # a ThrustTorque straight to the mixer (offboard actuator control)
+
+
+class RtlPhase(str, Enum):
+    CLIMB = "climb"  # to RTL_RETURN_ALT (or stay higher) where RTL began
+    RETURN = "return"  # over home at that altitude, then AUTO.LAND
+
+
+class Demand(NamedTuple):
+    kind: DemandKind
     target: CascadeTarget | ThrustTorque | None = None
 
 
-OFF = Demand("off")
-IDLE = Demand("idle")
+OFF = Demand(DemandKind.OFF)
+IDLE = Demand(DemandKind.IDLE)
 
 
 class Commander:
@@ -85,7 +98,7 @@ class Commander:
         self._landed_t = 0.0
         self._landed_candidate_t: float | None = None
         self._took_off = False
-        self._rtl_phase = ""
+        self._rtl_phase: RtlPhase | None = None
         self.reset_controllers = False  # read and cleared by the flight controller
 
     # --- commands -------------------------------------------------------------------------------
@@ -214,7 +227,7 @@ class Commander:
             self._offboard_ref = None
             self.failsafe = None
         elif mode == FlightMode.RTL:
-            self._rtl_phase = "climb"
+            self._rtl_phase = RtlPhase.CLIMB
             self._hold = (s.x, s.y, max(s.z, self.params["RTL_RETURN_ALT"]), s.psi)
         elif mode == FlightMode.MISSION:
             self.mission.start(t, s)
@@ -233,7 +246,7 @@ class Commander:
         demand = self._demand(t, est, dt)
         self._detect_landing(t, est, demand)
         if self.landed:
-            if self.mode == FlightMode.TAKEOFF or (self.mode == FlightMode.OFFBOARD and demand.kind != "idle"):
+            if self.mode == FlightMode.TAKEOFF or (self.mode == FlightMode.OFFBOARD and demand.kind != DemandKind.IDLE):
                 return demand  # trying to leave the ground
             if self.mode == FlightMode.MISSION and self.mission is not None and self.mission.wants_climb(s):
                 return demand
@@ -266,49 +279,49 @@ class Commander:
             if abs(s.z - z) < TAKEOFF_REACHED:
                 self._hold = self._takeoff
                 self._switch(FlightMode.LOITER)
-            return Demand("cascade", CascadeTarget("position", x, y, self._ramp_z, yaw))
+            return Demand(DemandKind.CASCADE, CascadeTarget(Horizontal.POSITION, x, y, self._ramp_z, yaw))
         if mode == FlightMode.LAND:
             self._ramp_z -= self.params["MPC_LAND_SPEED"] * dt
             x, y = self._land_xy
-            return Demand("cascade", CascadeTarget("position", x, y, self._ramp_z, self._land_yaw))
+            return Demand(DemandKind.CASCADE, CascadeTarget(Horizontal.POSITION, x, y, self._ramp_z, self._land_yaw))
         if mode == FlightMode.OFFBOARD:
             return self._offboard_demand(s, dt)
         if mode == FlightMode.RTL:
             return self._rtl_demand(t, est)
         if mode == FlightMode.MISSION and self.mission is not None:
             step = self.mission.update(t, s, dt)
-            if step == "land":
+            if step == HandOver.LAND:
                 self._enter(FlightMode.LAND, t, est)
                 self._land_xy = self.mission.target_xy  # the land item's position, not where its radius began
                 return self._demand(t, est, dt)
-            if step == "rtl":
+            if step == HandOver.RTL:
                 self._enter(FlightMode.RTL, t, est)
                 return self._demand(t, est, dt)
-            if step == "done":
+            if step == HandOver.DONE:
                 self._enter(FlightMode.LOITER, t, est)
                 return self._demand(t, est, dt)
-            return Demand("cascade", step)
+            return Demand(DemandKind.CASCADE, step)
         x, y, z, yaw = self._hold or (s.x, s.y, s.z, s.psi)
-        return Demand("cascade", CascadeTarget("position", x, y, z, yaw))
+        return Demand(DemandKind.CASCADE, CascadeTarget(Horizontal.POSITION, x, y, z, yaw))
 
     def _rtl_demand(self, t: float, est: Estimate) -> Demand:
         s = est.state
         hx, hy = self.home_xy
         x, y, z, yaw = self._hold
-        if self._rtl_phase == "climb" and s.z >= z - 0.3:
-            self._rtl_phase = "return"
+        if self._rtl_phase == RtlPhase.CLIMB and s.z >= z - 0.3:
+            self._rtl_phase = RtlPhase.RETURN
             self._hold = (hx, hy, z, yaw)
-        elif self._rtl_phase == "return" and math.hypot(s.x - hx, s.y - hy) < self.params["NAV_ACC_RAD"]:
+        elif self._rtl_phase == RtlPhase.RETURN and math.hypot(s.x - hx, s.y - hy) < self.params["NAV_ACC_RAD"]:
             self._enter(FlightMode.LAND, t, est)
             self._land_xy = self.home_xy  # descend over home, not where the acceptance radius began
             return self._demand(t, est, 0.0)
         x, y, z, yaw = self._hold
-        return Demand("cascade", CascadeTarget("position", x, y, z, yaw))
+        return Demand(DemandKind.CASCADE, CascadeTarget(Horizontal.POSITION, x, y, z, yaw))
 
     def _offboard_demand(self, s, dt: float) -> Demand:
         sp = self._offboard
         if isinstance(sp, ThrustTorque):
-            return Demand("thrust-torque", sp)
+            return Demand(DemandKind.THRUST_TORQUE, sp)
         ref = self._offboard_ref
         if ref is None:
             ref = self._offboard_ref = [s.x, s.y, s.z, s.psi]
@@ -322,13 +335,13 @@ class Commander:
             ref[3] += sp.yaw_rate * dt
         if sp.position_xy is not None:
             ref[0], ref[1] = sp.position_xy
-            ff = sp.velocity_xy if sp.velocity_xy is not None and sp.velocity_frame == "world" else (0.0, 0.0)
-            return Demand("cascade", CascadeTarget("position", ref[0], ref[1], ref[2], ref[3], ff[0], ff[1]))
+            ff = sp.velocity_xy if sp.velocity_xy is not None and sp.velocity_frame == VelocityFrame.WORLD else (0.0, 0.0)
+            return Demand(DemandKind.CASCADE, CascadeTarget(Horizontal.POSITION, ref[0], ref[1], ref[2], ref[3], ff[0], ff[1]))
         if sp.velocity_xy is not None:
             ref[0], ref[1] = s.x, s.y  # hold here if the velocity stream stops commanding x, y
-            kind = "velocity-body" if sp.velocity_frame == "body" else "velocity-world"
-            return Demand("cascade", CascadeTarget(kind, sp.velocity_xy[0], sp.velocity_xy[1], ref[2], ref[3]))
-        return Demand("cascade", CascadeTarget("position", ref[0], ref[1], ref[2], ref[3]))
+            axes = Horizontal.VELOCITY_BODY if sp.velocity_frame == VelocityFrame.BODY else Horizontal.VELOCITY_WORLD
+            return Demand(DemandKind.CASCADE, CascadeTarget(axes, sp.velocity_xy[0], sp.velocity_xy[1], ref[2], ref[3]))
+        return Demand(DemandKind.CASCADE, CascadeTarget(Horizontal.POSITION, ref[0], ref[1], ref[2], ref[3]))
 
     # --- land detector --------------------------------------------------------------------------
     def _detect_landing(self, t: float, est: Estimate, demand: Demand | None) -> None:
@@ -343,7 +356,7 @@ class Commander:
         slow = s.speed() < LANDED_SPEED
         # Landing on something higher than home: only AUTO.LAND keeps pushing down past the vehicle;
         # a hovering vehicle at the top of an overshoot is slow too, but not landed.
-        pushing_down = (self.mode == FlightMode.LAND and demand is not None and demand.kind == "cascade"
+        pushing_down = (self.mode == FlightMode.LAND and demand is not None and demand.kind == DemandKind.CASCADE
                         and demand.target.z < s.z - 0.3)
         if slow and (height < LIFTOFF_HEIGHT or pushing_down or not self.armed):
             if self._landed_candidate_t is None:

@@ -19,7 +19,7 @@ import time
 from quadpath_interfaces.airframe import Airframe
 from autopilot.battery import Battery
 from autopilot.cascade import CascadeTarget, Table3Cascade
-from autopilot.commander import Commander
+from autopilot.commander import Commander, DemandKind
 from autopilot.commands import CommandHandler
 from autopilot.estimator import GroundTruthEstimator
 from autopilot.links import Link
@@ -294,14 +294,14 @@ class FlightController:
                 self.lockstep.sample_sent(t_us)
 
     def _motors(self, demand, dt: float) -> list[float]:
-        if demand.kind == "off":
+        if demand.kind == DemandKind.OFF:
             self.cascade_target = None
             return [0.0, 0.0, 0.0, 0.0]
-        if demand.kind == "idle":
+        if demand.kind == DemandKind.IDLE:
             self.cascade_target = None
             self.cascade.reset()
             return [self.params["QP_IDLE_THR"]] * 4
-        if demand.kind == "thrust-torque":
+        if demand.kind == DemandKind.THRUST_TORQUE:
             self.cascade_target = None
             return self.allocator.percent(*demand.target)
         self.cascade_target = demand.target
@@ -317,7 +317,7 @@ class FlightController:
         c = self.commander
         status = {"t": self.t, "mode": c.mode.label, "armed": c.armed, "landed_state": c.landed_state.name,
                   "failsafe": c.failsafe, "motor_percent": self.motor_percent,
-                  "target": self.cascade_target._asdict() if self.cascade_target else None,
+                  "target": _target_status(self.cascade_target),
                   "lockstep": None if self.lockstep is None else
                   {"answered": self.lockstep.answered, "misses": self.lockstep.misses},
                   "rejected_setpoints": self._rejected_setpoints}
@@ -367,3 +367,10 @@ class FlightController:
 def _is_lockstep_command(msg) -> bool:
     """Registration is protocol, not flight: it is handled on arrival, never held in a batch."""
     return msg.get_type() == "COMMAND_LONG" and msg.command == CMD_LOCKSTEP_CLIENT
+
+
+def _target_status(target: CascadeTarget | None) -> dict | None:
+    """The cascade target in the status JSON: enum members as their words."""
+    if target is None:
+        return None
+    return {**target._asdict(), "horizontal": target.horizontal.value}

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import Enum
 from typing import Callable
 
-from autopilot.cascade import CascadeTarget
+from autopilot.cascade import CascadeTarget, Horizontal
 from quadpath_interfaces.frames import flip_xy, flip_yaw, flip_z
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import mavlink
@@ -90,8 +91,16 @@ class MissionItem:
         return x, y, (None if down is None else flip_z(down))
 
 
+class HandOver(str, Enum):
+    """What the mission hands the vehicle over to, instead of a cascade target."""
+
+    LAND = "land"  # AUTO.LAND, over the land item's position
+    RTL = "rtl"  # AUTO.RTL
+    DONE = "done"  # the last item is done: AUTO.LOITER
+
+
 class MissionRunner:
-    """Flies the stored items; ``update`` returns a cascade target or "land" / "rtl" / "done".
+    """Flies the stored items; ``update`` returns a cascade target or a HandOver.
 
     NAV_TAKEOFF climbs where the vehicle stands, on a ramp at MPC_TKO_SPEED (as AUTO.TAKEOFF);
     NAV_WAYPOINT flies to the point (the cascade limits the speed to MPC_XY_VEL_MAX); NAV_LAND first
@@ -163,19 +172,19 @@ class MissionRunner:
         if load_next:
             self._load(s)
 
-    def update(self, t: float, s, dt: float):
+    def update(self, t: float, s, dt: float) -> CascadeTarget | HandOver:
         if self.current_seq >= len(self.items):
-            return "done"
+            return HandOver.DONE
         item = self.items[self.current_seq]
         x, y, z, yaw = self._target
         if item.command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             self._advance(s, load_next=False)
-            return "rtl"
+            return HandOver.RTL
         if item.command == M.MAV_CMD_NAV_LAND:
             if math.hypot(s.x - x, s.y - y) < self.params["NAV_ACC_RAD"]:
                 self._advance(s, load_next=False)
-                return "land"
-            return CascadeTarget("position", x, y, z, yaw)
+                return HandOver.LAND
+            return CascadeTarget(Horizontal.POSITION, x, y, z, yaw)
         waypoint = item.command == M.MAV_CMD_NAV_WAYPOINT
         radius = item.param2 if waypoint and item.param2 > 0 else self.params["NAV_ACC_RAD"]
         if math.dist((s.x, s.y, s.z), (x, y, z)) < radius and self._hold_until is None:
@@ -183,10 +192,10 @@ class MissionRunner:
         if self._hold_until is not None and t >= self._hold_until:
             self._advance(s)  # the next item steers from the next tick on
             if self.current_seq >= len(self.items):
-                return "done"
+                return HandOver.DONE
             x, y, z, yaw = self._target
-            return CascadeTarget("position", x, y, z, yaw)
+            return CascadeTarget(Horizontal.POSITION, x, y, z, yaw)
         if item.command == M.MAV_CMD_NAV_TAKEOFF:
             self._ramp_z = min(self._ramp_z + self.params["MPC_TKO_SPEED"] * dt, z)
             z = self._ramp_z
-        return CascadeTarget("position", x, y, z, yaw)
+        return CascadeTarget(Horizontal.POSITION, x, y, z, yaw)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import Enum
 
 from quadpath_interfaces.airframe import Airframe
 from quadpath_interfaces.actuator_controls import from_controls
@@ -39,13 +40,20 @@ class SetpointRejected(ValueError):
     """Why a setpoint message was dropped (counted, and told to the pilot once)."""
 
 
+class VelocityFrame(str, Enum):
+    """Axes of a setpoint's horizontal velocity: world (LOCAL_NED) or body (BODY_NED, follows the nose)."""
+
+    WORLD = "world"
+    BODY = "body"
+
+
 @dataclass(frozen=True)
 class MotionSetpoint:
     """A decoded SET_POSITION_TARGET_LOCAL_NED, paper frames; None = not commanded."""
 
     position_xy: tuple[float, float] | None = None
     velocity_xy: tuple[float, float] | None = None
-    velocity_frame: str = "world"  # "world" or "body"
+    velocity_frame: VelocityFrame = VelocityFrame.WORLD
     altitude: float | None = None
     climb_rate: float | None = None
     yaw: float | None = None
@@ -87,7 +95,7 @@ def decode_position_target(msg) -> MotionSetpoint:
     return MotionSetpoint(  # NED/FRD -> paper frames
         position_xy=flip_xy(msg.x, msg.y) if pos[0] else None,
         velocity_xy=flip_xy(msg.vx, msg.vy) if vel[0] else None,
-        velocity_frame="body" if frame == mavlink.MAV_FRAME_BODY_NED else "world",
+        velocity_frame=VelocityFrame.BODY if frame == mavlink.MAV_FRAME_BODY_NED else VelocityFrame.WORLD,
         altitude=flip_z(msg.z) if has_z else None,
         climb_rate=flip_z(msg.vz) if has_vz else None,
         yaw=flip_yaw(msg.yaw) if has_yaw else None,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+from autopilot.cascade import Horizontal
 from autopilot.commander import Commander
 from quadpath_interfaces.frames import euler_to_quaternion, flip, flip_euler, flip_xy, flip_yaw, flip_z
 from quadpath_interfaces.geodesy import course_over_ground_cdeg
@@ -188,11 +189,11 @@ class Telemetry:
         tgt = self.fc.cascade_target
         if tgt is None:
             return None
-        if tgt.horizontal == "position":
+        if tgt.horizontal == Horizontal.POSITION:
             mask, x, y, vx, vy = 2552, tgt.hx, tgt.hy, 0.0, 0.0
         else:
             mask, x, y, vx, vy = 2531, 0.0, 0.0, tgt.hx, tgt.hy
-        frame = M.MAV_FRAME_BODY_NED if tgt.horizontal == "velocity-body" else M.MAV_FRAME_LOCAL_NED
+        frame = M.MAV_FRAME_BODY_NED if tgt.horizontal == Horizontal.VELOCITY_BODY else M.MAV_FRAME_LOCAL_NED
         return M.MAVLink_position_target_local_ned_message(self._ms, frame, mask, *flip(x, y, tgt.z),
                                                            *flip_xy(vx, vy), 0.0, 0.0, 0.0, 0.0,
                                                            flip_yaw(tgt.yaw), 0.0)

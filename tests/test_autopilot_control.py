@@ -9,7 +9,8 @@ from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
 from autopilot.mixer import ThrustTorqueAllocator, mix_corrections
 from autopilot.pid import PID
 from sitl.dynamics import Quadrotor
-from tests.closed_loop import CascadeTarget, fly_cascade
+from autopilot.cascade import CascadeTarget, Horizontal
+from tests.closed_loop import fly_cascade
 
 AF = load_airframe(DEFAULT_AIRFRAME)
 HOVER = {"x": 0.0, "y": 0.0, "z": 3.0, "psi": 0.0}
@@ -25,7 +26,7 @@ def test_pid_derivative_on_measurement_and_clamped_integrator():
 
 
 def test_hover_hold():
-    run = fly_cascade(CascadeTarget("position", 0.0, 0.0, 3.0, 0.0), HOVER, 10.0)
+    run = fly_cascade(CascadeTarget(Horizontal.POSITION, 0.0, 0.0, 3.0, 0.0), HOVER, 10.0)
     assert np.max(np.abs(run.position - [0.0, 0.0, 3.0])) < 1e-6
     assert np.max(np.abs(run.motor_percent - AF.hover_percent)) < 1e-4
 
@@ -34,7 +35,7 @@ def test_velocity_step_response():
     """A 0.5 m/s forward step.  With an ideal attitude loop u̇ = g θ and θ = Kp e − Kd u̇ make a first
     order lag of τ = (1 + g Kd) / (g Kp) = 0.63 s; the real attitude loop and the motor lag add some
     overshoot.  The tilt command never exceeds 12°; without drag there is no steady error."""
-    run = fly_cascade(CascadeTarget("velocity-body", 0.5, 0.0, 3.0, 0.0), HOVER, 15.0)
+    run = fly_cascade(CascadeTarget(Horizontal.VELOCITY_BODY, 0.5, 0.0, 3.0, 0.0), HOVER, 15.0)
     u = run.extra["velocity_body"][:, 0]
     t = run.t
     assert np.max(np.abs(run.extra["tilt_cmd"])) <= math.radians(12.0) + 1e-12
@@ -47,7 +48,7 @@ def test_velocity_step_response():
 
 
 def test_yaw_step_response():
-    run = fly_cascade(CascadeTarget("position", 0.0, 0.0, 3.0, math.radians(30.0)), HOVER, 20.0)
+    run = fly_cascade(CascadeTarget(Horizontal.POSITION, 0.0, 0.0, 3.0, math.radians(30.0)), HOVER, 20.0)
     psi = np.degrees(run.euler[:, 2])
     assert abs(psi[-1] - 30.0) < 0.5  # Ki 0.5: a slow integral tail
     # Kp 4, Kd 3.5 alone: ζ ≈ 0.57, 11 % overshoot; the integrator and the motor lag add more
@@ -57,13 +58,13 @@ def test_yaw_step_response():
 
 def test_yaw_error_is_wrapped():
     """A reference 350° away is a 10° turn the other way."""
-    run = fly_cascade(CascadeTarget("position", 0.0, 0.0, 3.0, math.radians(-350.0)), HOVER, 10.0)
+    run = fly_cascade(CascadeTarget(Horizontal.POSITION, 0.0, 0.0, 3.0, math.radians(-350.0)), HOVER, 10.0)
     assert math.degrees(run.euler[-1, 2]) == pytest.approx(10.0, abs=0.5)
 
 
 def test_position_step_moves_in_the_world_frame_whatever_the_heading():
     start = dict(HOVER, psi=math.radians(90.0))  # facing +y
-    run = fly_cascade(CascadeTarget("position", 1.0, 0.0, 3.0, math.radians(90.0)), start, 25.0)
+    run = fly_cascade(CascadeTarget(Horizontal.POSITION, 1.0, 0.0, 3.0, math.radians(90.0)), start, 25.0)
     assert run.position[-1, 0] == pytest.approx(1.0, abs=0.02)
     assert abs(run.position[-1, 1]) < 0.02
 
