@@ -271,14 +271,51 @@ class Commander:
                 self.disarm(t, reason="landed" if self._took_off else "no takeoff")
 
     def _demand(self, t: float, est: Estimate, dt: float) -> Demand:
+        """This tick's demand, in two steps: first the hand-overs this tick's progress makes (a
+        mission to AUTO.LAND / AUTO.RTL / Hold, an RTL arriving over home to AUTO.LAND), then the
+        demand of the mode that results, computed once."""
         s = est.state
+        if self.mode == FlightMode.MISSION and self.mission is not None:
+            step = self.mission.update(t, s, dt)
+            if isinstance(step, CascadeTarget):
+                return Demand(DemandKind.CASCADE, step)
+            self._mission_hand_over(step, t, est)
+        if self.mode == FlightMode.RTL and self._rtl_arrived(s):
+            self._enter(FlightMode.LAND, t, est)
+            self._land_xy = self.home_xy  # descend over home, not where the acceptance radius began
+            dt = 0.0  # the descent ramp starts from where the vehicle is
+        return self._mode_demand(s, dt)
+
+    def _mission_hand_over(self, step: HandOver, t: float, est: Estimate) -> None:
+        if step == HandOver.LAND:
+            self._enter(FlightMode.LAND, t, est)
+            self._land_xy = self.mission.target_xy  # the land item's position, not where its radius began
+        elif step == HandOver.RTL:
+            self._enter(FlightMode.RTL, t, est)
+        else:
+            self._enter(FlightMode.LOITER, t, est)
+
+    def _rtl_arrived(self, s) -> bool:
+        """RTL's progress: climb (or stay higher) where it began, then return over home at that
+        altitude; True once there.  One phase change per tick."""
+        hx, hy = self.home_xy
+        x, y, z, yaw = self._hold
+        if self._rtl_phase == RtlPhase.CLIMB:
+            if s.z >= z - 0.3:
+                self._rtl_phase = RtlPhase.RETURN
+                self._hold = (hx, hy, z, yaw)
+            return False
+        return self._rtl_phase == RtlPhase.RETURN and math.hypot(s.x - hx, s.y - hy) < self.params["NAV_ACC_RAD"]
+
+    def _mode_demand(self, s, dt: float) -> Demand:
+        """The demand of the current mode (no mode changes here but take-off's end)."""
         mode = self.mode
         if mode == FlightMode.TAKEOFF:
             x, y, z, yaw = self._takeoff
             self._ramp_z = min(self._ramp_z + self.params["MPC_TKO_SPEED"] * dt, z)
             if abs(s.z - z) < TAKEOFF_REACHED:
                 self._hold = self._takeoff
-                self._switch(FlightMode.LOITER)
+                self._switch(FlightMode.LOITER)  # this tick still climbs on the ramp
             return Demand(DemandKind.CASCADE, CascadeTarget(Horizontal.POSITION, x, y, self._ramp_z, yaw))
         if mode == FlightMode.LAND:
             self._ramp_z -= self.params["MPC_LAND_SPEED"] * dt
@@ -286,36 +323,7 @@ class Commander:
             return Demand(DemandKind.CASCADE, CascadeTarget(Horizontal.POSITION, x, y, self._ramp_z, self._land_yaw))
         if mode == FlightMode.OFFBOARD:
             return self._offboard_demand(s, dt)
-        if mode == FlightMode.RTL:
-            return self._rtl_demand(t, est)
-        if mode == FlightMode.MISSION and self.mission is not None:
-            step = self.mission.update(t, s, dt)
-            if step == HandOver.LAND:
-                self._enter(FlightMode.LAND, t, est)
-                self._land_xy = self.mission.target_xy  # the land item's position, not where its radius began
-                return self._demand(t, est, dt)
-            if step == HandOver.RTL:
-                self._enter(FlightMode.RTL, t, est)
-                return self._demand(t, est, dt)
-            if step == HandOver.DONE:
-                self._enter(FlightMode.LOITER, t, est)
-                return self._demand(t, est, dt)
-            return Demand(DemandKind.CASCADE, step)
-        x, y, z, yaw = self._hold or (s.x, s.y, s.z, s.psi)
-        return Demand(DemandKind.CASCADE, CascadeTarget(Horizontal.POSITION, x, y, z, yaw))
-
-    def _rtl_demand(self, t: float, est: Estimate) -> Demand:
-        s = est.state
-        hx, hy = self.home_xy
-        x, y, z, yaw = self._hold
-        if self._rtl_phase == RtlPhase.CLIMB and s.z >= z - 0.3:
-            self._rtl_phase = RtlPhase.RETURN
-            self._hold = (hx, hy, z, yaw)
-        elif self._rtl_phase == RtlPhase.RETURN and math.hypot(s.x - hx, s.y - hy) < self.params["NAV_ACC_RAD"]:
-            self._enter(FlightMode.LAND, t, est)
-            self._land_xy = self.home_xy  # descend over home, not where the acceptance radius began
-            return self._demand(t, est, 0.0)
-        x, y, z, yaw = self._hold
+        x, y, z, yaw = self._hold or (s.x, s.y, s.z, s.psi)  # Hold, POSCTL, RTL (its hold moves home)
         return Demand(DemandKind.CASCADE, CascadeTarget(Horizontal.POSITION, x, y, z, yaw))
 
     def _offboard_demand(self, s, dt: float) -> Demand:
