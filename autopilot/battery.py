@@ -3,6 +3,18 @@ and SYS_STATUS to tell a pilot something true about the flight's energy)."""
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+
+class BatteryReading(NamedTuple):
+    """What BATTERY_STATUS and SYS_STATUS report."""
+
+    cells: int
+    voltage: float  # V
+    current: float  # A
+    consumed_mah: float
+    remaining_percent: float
+
 
 class Battery:
     def __init__(self, cells: int = 4, capacity_mah: float = 5000.0, full_cell_v: float = 4.2,
@@ -31,3 +43,6 @@ class Battery:
     def voltage(self) -> float:
         cell = self.empty_cell_v + (self.full_cell_v - self.empty_cell_v) * self.remaining_percent / 100.0
         return self.cells * cell - self.resistance * self.current
+
+    def reading(self) -> BatteryReading:
+        return BatteryReading(self.cells, self.voltage, self.current, self.consumed_mah, self.remaining_percent)

@@ -45,6 +45,18 @@ class CascadeTarget(NamedTuple):
     ff_y: float = 0.0
 
 
+class CascadeReferences(NamedTuple):
+    """The references the cascade computed in its last update (ATTITUDE_TARGET, status)."""
+
+    u_d: float  # body velocity demand, m/s
+    v_d: float
+    phi_cmd: float  # attitude commands, rad
+    theta_cmd: float
+    yaw_ref: float
+    z_ref: float  # altitude reference, m
+    u_z: float  # collective, %
+
+
 class Table3Cascade:
     def __init__(self, params: ParamStore, airframe: Airframe):
         self.params = params
@@ -55,7 +67,7 @@ class Table3Cascade:
         self.altitude = PID(0, 0, 0, 0)
         self._load_gains()
         params.on_change(lambda name, value: self._load_gains())
-        self.last = {}  # references of the last update, for telemetry and status
+        self.last: CascadeReferences | None = None
 
     def _load_gains(self) -> None:
         p = self.params
@@ -99,6 +111,5 @@ class Table3Cascade:
         u_theta = self.pitch.update(theta_cmd - s.theta, s.q, dt)
         u_psi = self.yaw.update(wrap_pi(target.yaw - s.psi), s.r, dt)
         u_z = self.hover + self.altitude.update(target.z - s.z, est.climb_rate, dt)
-        self.last = {"u_d": u_d, "v_d": v_d, "phi_cmd": phi_cmd, "theta_cmd": theta_cmd,
-                     "yaw_ref": target.yaw, "z_ref": target.z, "u_z": u_z}
+        self.last = CascadeReferences(u_d, v_d, phi_cmd, theta_cmd, target.yaw, target.z, u_z)
         return [min(max(m, 0.0), 100.0) for m in mix_corrections(self.layout, u_z, u_phi, u_theta, u_psi)]

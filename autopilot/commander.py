@@ -74,6 +74,17 @@ OFF = Demand(DemandKind.OFF)
 IDLE = Demand(DemandKind.IDLE)
 
 
+class CommanderView(NamedTuple):
+    """The commander as telemetry sees it (HEARTBEAT, EXTENDED_SYS_STATE, SYS_STATUS, status)."""
+
+    mode: FlightMode
+    armed: bool
+    failsafe: str | None
+    landed: bool
+    landed_state: LandedState
+    offboard_direct_actuators: bool
+
+
 class Commander:
     def __init__(self, params: ParamStore, notify: Callable[[int, str], None]):
         self.params = params
@@ -378,6 +389,10 @@ class Commander:
                     self.notify(INFO, "Landing detected")
         else:
             self._landed_candidate_t = None
+
+    def view(self) -> CommanderView:
+        return CommanderView(self.mode, self.armed, self.failsafe, self.landed, self.landed_state,
+                             self.offboard_direct_actuators)
 
     @property
     def landed_state(self) -> LandedState:

@@ -8,6 +8,12 @@ Each HIL_SENSOR is a control tick at its time_usec (PX4's lockstep: that timesta
 
 Messages from ground stations and SDKs are handled as they arrive, between ticks; messages from the
 registered lockstep client are held and applied at the tick they are due (autopilot.lockstep).
+
+The flight controller owns the parts and wires them; each helper gets only what it needs.  Telemetry
+builds messages from a VehicleSnapshot (one per tick, or a fresh one for a request between ticks);
+command handlers act on the commander and mission and return (result, follow-up messages), which the
+dispatcher sends ACK first; the mission protocol gets the mission store, a notifier, our ids and a
+MISSION_CURRENT builder; a command names its sender's address, for the lockstep registration.
 """
 
 from __future__ import annotations
@@ -20,16 +26,17 @@ from quadpath_interfaces.airframe import Airframe
 from autopilot.battery import Battery
 from autopilot.cascade import CascadeTarget, Table3Cascade
 from autopilot.commander import Commander, DemandKind
-from autopilot.commands import CommandHandler
+from autopilot.commands import CommandHandler, Instant, LockstepControl
 from autopilot.estimator import GroundTruthEstimator
-from autopilot.links import Link
+from autopilot.links import Ids, Link
 from autopilot.lockstep import LockstepClient
 from autopilot.mission import MissionRunner
 from autopilot.mission_transfer import MissionTransfer
 from autopilot.mixer import ThrustTorqueAllocator
 from autopilot.params import ParamProtocol, ParamStore
 from autopilot.setpoints import SetpointRejected, decode_actuator_target, decode_position_target
-from autopilot.telemetry import Telemetry, heartbeat
+from autopilot.snapshot import VehicleSnapshot
+from autopilot.telemetry import OnDemand, Telemetry, heartbeat
 from quadpath_interfaces.bus import autopilot_status_key
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, COMP_SIMULATOR, SocketWaiter, UdpEndpoint, mavlink
@@ -37,10 +44,6 @@ from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, COMP_SIMULATOR, Soc
 log = logging.getLogger(__name__)
 M = mavlink
 
-VERSION = (0, 1, 0)
-CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-                | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
 HIL_PERIOD_US = 4000  # nominal; the real step is read from consecutive HIL_SENSOR times
 STALLED_HEARTBEAT_S = 1.0  # wall seconds without a tick before heartbeats go out on wall time
 #: Datagrams read per link between two looks at the simulator: a flood on a link delays the next
@@ -57,8 +60,7 @@ class FlightController:
         self.home = home
         self.hil = hil
         self.links = links
-        self.system_id = system_id
-        self.component_id = M.MAV_COMP_ID_AUTOPILOT1
+        self.ids = Ids(system_id, M.MAV_COMP_ID_AUTOPILOT1)
         self.lockstep_wait_s = lockstep_wait_s
         self.lockstep_timeout_s = lockstep_timeout_s
         self.ground_truth_hz = ground_truth_hz
@@ -71,11 +73,14 @@ class FlightController:
         self.battery = Battery()
         self.mission = MissionRunner(params, home, self._item_reached)
         self.commander.mission = self.mission
-        self.telemetry = Telemetry(self)
-        self.commands = CommandHandler(self)
-        self.param_protocol = ParamProtocol(params, system_id, self.component_id,
-                                            lambda text: self.notify(M.MAV_SEVERITY_WARNING, text))
-        self.mission_transfer = MissionTransfer(self)
+        self.telemetry = Telemetry(system_id)
+        self.on_demand = OnDemand(self.telemetry, self.snapshot)
+        self.commands = CommandHandler(self.ids, self.commander, self.mission, home, self._now, self.notify,
+                                       self.on_demand, LockstepControl(self.register_lockstep_client,
+                                                                       self.unregister_lockstep_client))
+        self.param_protocol = ParamProtocol(params, *self.ids, lambda text: self.notify(M.MAV_SEVERITY_WARNING, text))
+        self.mission_transfer = MissionTransfer(self.mission, self.notify, self.ids,
+                                                lambda: self.on_demand.build(M.MAVLINK_MSG_ID_MISSION_CURRENT))
         self.lockstep: LockstepClient | None = None
         self._lockstep_link: Link | None = None
         self.time_us = 0
@@ -88,8 +93,6 @@ class FlightController:
         self._started_wall = time.perf_counter()
         self._last_tick_wall = time.perf_counter()
         self._last_wall_heartbeat = 0.0
-        self._after_ack: list = []
-        self._current_sender = None
         self._last_actuators = None
         self._rejected_setpoints = 0
         self._said = set()
@@ -115,22 +118,14 @@ class FlightController:
             self._said.add(key)
             self.notify(severity, text)
 
-    def prearm_ok(self) -> bool:
-        return self.estimate is not None and (self.commander.landed or self.commander.armed)
+    def _now(self) -> Instant:
+        return Instant(self.time_us, self.estimate)
 
-    def autopilot_version(self):
-        major, minor, patch = VERSION
-        sw = (major << 24) | (minor << 16) | (patch << 8) | M.FIRMWARE_VERSION_TYPE_DEV
-        return M.MAVLink_autopilot_version_message(CAPABILITIES, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
-                                                   0, 0, self.system_id, [0] * 18)
-
-    def after_ack(self, link: Link, msg) -> None:
-        self._after_ack.append((link, msg))
-
-    def after_command(self, cmd, result) -> None:
-        for link, msg in self._after_ack:
-            link.endpoint.send(msg)
-        self._after_ack.clear()
+    def snapshot(self) -> VehicleSnapshot:
+        """The vehicle now, for telemetry."""
+        return VehicleSnapshot(self.time_us, self.estimate, self.commander.view(), tuple(self.motor_percent),
+                               self.cascade_target, self.cascade.last, self.battery.reading(),
+                               self.mission.view(), self.home, self.load_percent)
 
     def _item_reached(self, seq: int) -> None:
         for link in self.links:
@@ -141,9 +136,8 @@ class FlightController:
             self.lockstep.latency_us = int(round(value * 1000))
 
     # --- lockstep client ------------------------------------------------------------------------
-    def register_lockstep_client(self, link: Link, interval_us: int) -> int:
-        """(Re-)register the sender; between runs of a campaign this changes the sample interval."""
-        _, addr = self._current_sender
+    def register_lockstep_client(self, link: Link, addr: tuple[str, int], interval_us: int) -> int:
+        """(Re-)register the client at ``addr``; between runs of a campaign this changes the sample interval."""
         if self.lockstep is not None:
             self.unregister_lockstep_client("registering again")
         self.lockstep = LockstepClient(addr, M.MAVLINK_MSG_ID_ODOMETRY, interval_us,
@@ -192,11 +186,10 @@ class FlightController:
             self._handle(link, msg, addr)
 
     def _handle(self, link: Link, msg, addr) -> None:
-        self._current_sender = (link, addr)
         kind = msg.get_type()
         try:
             if kind in ("COMMAND_LONG", "COMMAND_INT"):
-                self.commands.handle(msg, link)
+                self.commands.handle(msg, link, addr)
             elif kind == "SET_POSITION_TARGET_LOCAL_NED":
                 if self._for_us(msg):
                     self.commander.offboard_setpoint(decode_position_target(msg), self.t)
@@ -215,17 +208,15 @@ class FlightController:
                 if msg.tc1 == 0 and self.time_us > 0:  # a request; our clock (simulated ns) once it runs
                     link.endpoint.send(M.MAVLink_timesync_message(self.time_us * 1000, msg.ts1))
             elif kind == "SET_MODE":
-                self.commands.handle_set_mode(msg, link)
+                self.commands.handle_set_mode(msg, link, addr)
         except SetpointRejected as why:
             self._rejected_setpoints += 1
             self.notify_once(f"setpoint:{why}", M.MAV_SEVERITY_WARNING, f"Setpoint refused: {why}")
         except Exception:  # DESIGN §9: nothing from the network may stop the loop
             log.exception("dropped a %s", kind)
-        finally:
-            self._current_sender = None
 
     def _for_us(self, msg) -> bool:
-        return msg.target_system in (0, self.system_id) and msg.target_component in (0, self.component_id)
+        return self.ids.named_in(msg.target_system, msg.target_component)
 
     # --- HIL ------------------------------------------------------------------------------------
     def _on_hil(self, msg) -> None:
@@ -277,11 +268,12 @@ class FlightController:
         # --- off the critical path ---
         self.last_tick_us = t_us
         self._last_tick_wall = time.perf_counter()
-        self._send_telemetry(due)
+        view = self.snapshot()  # what this tick's telemetry tells
+        self._send_telemetry(due, view)
         self.battery.update(self.motor_percent, dt)
         if self._status_pub is not None and t_us >= self._next_status_us:
             self._next_status_us = t_us + self._status_every_us
-            self._publish_status()
+            self._publish_status(view)
 
     def _send_lockstep_sample(self, t_us: int, due) -> None:
         """The client's sample goes out before the answer is awaited; the rest of the tick's telemetry
@@ -290,7 +282,7 @@ class FlightController:
         for link, ids in due:
             if link is self._lockstep_link and M.MAVLINK_MSG_ID_ODOMETRY in ids and self.estimate is not None:
                 ids.remove(M.MAVLINK_MSG_ID_ODOMETRY)
-                link.endpoint.send(self.telemetry.build(M.MAVLINK_MSG_ID_ODOMETRY))
+                link.endpoint.send(self.telemetry.build(M.MAVLINK_MSG_ID_ODOMETRY, self.snapshot()))
                 self.lockstep.sample_sent(t_us)
 
     def _motors(self, demand, dt: float) -> list[float]:
@@ -307,17 +299,17 @@ class FlightController:
         self.cascade_target = demand.target
         return self.cascade.update(self.estimate, demand.target, dt)
 
-    def _send_telemetry(self, due) -> None:
+    def _send_telemetry(self, due, view: VehicleSnapshot) -> None:
         build = self.telemetry.build
         for link, ids in due:
             if ids:
-                link.endpoint.send_all([m for m in (build(i) for i in ids) if m is not None])
+                link.endpoint.send_all([m for m in (build(i, view) for i in ids) if m is not None])
 
-    def _publish_status(self) -> None:
-        c = self.commander
-        status = {"t": self.t, "mode": c.mode.label, "armed": c.armed, "landed_state": c.landed_state.name,
-                  "failsafe": c.failsafe, "motor_percent": self.motor_percent,
-                  "target": _target_status(self.cascade_target),
+    def _publish_status(self, view: VehicleSnapshot) -> None:
+        c = view.commander
+        status = {"t": view.time_us * 1e-6, "mode": c.mode.label, "armed": c.armed,
+                  "landed_state": c.landed_state.name, "failsafe": c.failsafe, "motor_percent": list(view.motor_percent),
+                  "target": _target_status(view.cascade_target),
                   "lockstep": None if self.lockstep is None else
                   {"answered": self.lockstep.answered, "misses": self.lockstep.misses},
                   "rejected_setpoints": self._rejected_setpoints}

@@ -11,6 +11,7 @@ the same messages at the same simulated instants on every machine.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from quadpath_interfaces.mavlink import UdpEndpoint, mavlink
 
@@ -51,6 +52,17 @@ DEFAULT_RATES = {
         M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     },
 }
+
+
+class Ids(NamedTuple):
+    """This autopilot's MAVLink address, the same on every link."""
+
+    system: int
+    component: int
+
+    def named_in(self, target_system: int, target_component: int) -> bool:
+        """A message for us, or for every system / component (0)."""
+        return target_system in (0, self.system) and target_component in (0, self.component)
 
 
 @dataclass

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import Enum
-from typing import Callable
+from typing import Callable, NamedTuple
 
 from autopilot.cascade import CascadeTarget, Horizontal
 from quadpath_interfaces.frames import flip_xy, flip_yaw, flip_z
@@ -99,6 +99,14 @@ class HandOver(str, Enum):
     DONE = "done"  # the last item is done: AUTO.LOITER
 
 
+class MissionView(NamedTuple):
+    """The mission as MISSION_CURRENT reports it."""
+
+    count: int
+    current_seq: int
+    finished: bool
+
+
 class MissionRunner:
     """Flies the stored items; ``update`` returns a cascade target or a HandOver.
 
@@ -129,6 +137,9 @@ class MissionRunner:
     def target_xy(self) -> tuple[float, float]:
         """Where the current (or just completed) item steers, paper world frame."""
         return self._target[0], self._target[1]
+
+    def view(self) -> MissionView:
+        return MissionView(len(self.items), self.current_seq, self.finished)
 
     def replace(self, items: list[MissionItem]) -> None:
         self.items = list(items)

@@ -14,8 +14,10 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
-from autopilot.mission import MissionItem
+from autopilot.links import Ids, Link
+from autopilot.mission import MissionItem, MissionRunner
 from quadpath_interfaces.mavlink import mavlink
 
 log = logging.getLogger(__name__)
@@ -30,7 +32,7 @@ MAX_ITEMS = 1000  # more is refused with MAV_MISSION_NO_SPACE
 class Upload:
     """One upload in progress: who sends it, over which link, and what has arrived."""
 
-    link: object
+    link: Link
     sender: tuple[int, int]
     count: int
     items: list[MissionItem] = field(default_factory=list)
@@ -39,16 +41,22 @@ class Upload:
 
 
 class MissionTransfer:
-    def __init__(self, fc):
-        self.fc = fc
+    """The protocol's side of the mission: ``store`` holds the items (and the current one),
+    ``notify`` tells the pilot, ``mission_current`` builds MISSION_CURRENT as it is now."""
+
+    def __init__(self, store: MissionRunner, notify: Callable[[int, str], None], ids: Ids,
+                 mission_current: Callable[[], object]):
+        self.store = store
+        self.notify = notify
+        self.ids = ids
+        self.mission_current = mission_current
         self._upload: Upload | None = None
 
     def _for_us(self, msg) -> bool:
-        fc = self.fc
-        return (getattr(msg, "target_system", fc.system_id) in (0, fc.system_id)
-                and getattr(msg, "target_component", fc.component_id) in (0, fc.component_id))
+        ids = self.ids
+        return ids.named_in(getattr(msg, "target_system", ids.system), getattr(msg, "target_component", ids.component))
 
-    def handle(self, link, msg) -> None:
+    def handle(self, link: Link, msg) -> None:
         kind = msg.get_type()
         if not self._for_us(msg):
             return
@@ -62,9 +70,9 @@ class MissionTransfer:
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             self._receive_item(link, sender, msg)
         elif kind == "MISSION_REQUEST_LIST":
-            link.endpoint.send(M.MAVLink_mission_count_message(*sender, len(self.fc.mission.items), 0))
+            link.endpoint.send(M.MAVLink_mission_count_message(*sender, len(self.store.items), 0))
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-            items = self.fc.mission.items
+            items = self.store.items
             if 0 <= msg.seq < len(items):
                 item = items[msg.seq]
                 link.endpoint.send(item.to_message(*sender) if kind == "MISSION_REQUEST_INT"
@@ -72,20 +80,20 @@ class MissionTransfer:
             else:
                 self._ack(link, sender, M.MAV_MISSION_INVALID_SEQUENCE)
         elif kind == "MISSION_CLEAR_ALL":
-            self.fc.mission.replace([])
+            self.store.replace([])
             self._ack(link, sender, M.MAV_MISSION_ACCEPTED)
-            self.fc.notify(M.MAV_SEVERITY_INFO, "Mission cleared")
+            self.notify(M.MAV_SEVERITY_INFO, "Mission cleared")
         elif kind == "MISSION_SET_CURRENT":
-            if 0 <= msg.seq < len(self.fc.mission.items):
-                self.fc.mission.current_seq = msg.seq
-                link.endpoint.send(self.fc.telemetry.mission_current())
+            if 0 <= msg.seq < len(self.store.items):
+                self.store.current_seq = msg.seq
+                link.endpoint.send(self.mission_current())
         # MISSION_ACK from a GCS ends its download: nothing to do
 
     # --- upload ---------------------------------------------------------------------------------
     def _start_upload(self, link, sender, count: int) -> None:
         if count == 0:
             self._upload = None
-            self.fc.mission.replace([])
+            self.store.replace([])
             self._ack(link, sender, M.MAV_MISSION_ACCEPTED)
             return
         if count > MAX_ITEMS:
@@ -109,7 +117,7 @@ class MissionTransfer:
         item = MissionItem.from_message(msg)
         problem = item.check()
         if problem is not None:
-            self.fc.notify(M.MAV_SEVERITY_WARNING, f"Mission refused: {problem}")
+            self.notify(M.MAV_SEVERITY_WARNING, f"Mission refused: {problem}")
             self._ack(link, sender, M.MAV_MISSION_UNSUPPORTED if "unsupported" in problem else M.MAV_MISSION_ERROR)
             self._upload = None
             return
@@ -118,10 +126,10 @@ class MissionTransfer:
         if len(up.items) < up.count:
             self._request_next()
             return
-        self.fc.mission.replace(up.items)
+        self.store.replace(up.items)
         self._upload = None
         self._ack(link, sender, M.MAV_MISSION_ACCEPTED)
-        self.fc.notify(M.MAV_SEVERITY_INFO, f"Mission accepted: {len(self.fc.mission.items)} items")
+        self.notify(M.MAV_SEVERITY_INFO, f"Mission accepted: {len(self.store.items)} items")
 
     def poll(self) -> None:
         """Re-request a stalled upload item; give up after MAX_RETRIES."""

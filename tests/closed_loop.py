@@ -105,7 +105,7 @@ def fly_cascade(target, initial: dict, duration_s: float, rate_hz: float = 250.0
         logs["e"].append((b.phi, b.theta, b.psi))
         logs["m"].append(quad.motors.command_percent)
         logs["u"].append((b.u, b.v, b.w))
-        logs["theta_cmd"].append((cascade.last["phi_cmd"], cascade.last["theta_cmd"]))
+        logs["theta_cmd"].append((cascade.last.phi_cmd, cascade.last.theta_cmd))
         for _ in range(per_tick):
             quad.step()
     return ClosedLoopRun(np.array(logs["t"]), np.array(logs["p"]), np.array(logs["e"]), np.zeros(len(logs["t"])),

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from autopilot.flight_controller import CAPABILITIES
+from autopilot.telemetry import CAPABILITIES
 from tests.mavlink_gcs import NAN, realtime_stack
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import mavlink as M

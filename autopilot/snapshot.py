@@ -1,0 +1,39 @@
+"""What telemetry knows about the vehicle: one frozen record of a moment.
+
+The flight controller builds a ``VehicleSnapshot`` once per control tick, after the actuator message
+(everything the tick's telemetry says comes from it), and builds a fresh one for a message asked for
+between ticks (REQUEST_MESSAGE, MISSION_SET_CURRENT), so an answer tells the state it is given in.
+Message builders read only this record, never the flight controller's live parts.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from autopilot.battery import BatteryReading
+from autopilot.cascade import CascadeReferences, CascadeTarget
+from autopilot.commander import CommanderView
+from autopilot.estimator import Estimate
+from autopilot.mission import MissionView
+from quadpath_interfaces.geodesy import Home
+
+
+class VehicleSnapshot(NamedTuple):
+    time_us: int  # the autopilot's clock: the last HIL_SENSOR time
+    estimate: Estimate | None
+    commander: CommanderView
+    motor_percent: tuple[float, float, float, float]
+    cascade_target: CascadeTarget | None  # None unless the cascade flies (motors off, idle, thrust/torque)
+    cascade_refs: CascadeReferences | None
+    battery: BatteryReading
+    mission: MissionView
+    home: Home
+    load_percent: float
+
+    @property
+    def time_ms(self) -> int:
+        return self.time_us // 1000
+
+    @property
+    def prearm_ok(self) -> bool:
+        return self.estimate is not None and (self.commander.landed or self.commander.armed)
