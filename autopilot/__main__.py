@@ -8,11 +8,11 @@ import signal
 import sys
 from pathlib import Path
 
-from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
 from autopilot.flight_controller import FlightController
 from autopilot.links import Link
 from autopilot.params import GAINS_FILE, ParamStore, flight_params, load_gains
 from autopilot.tlog import RecordingEndpoint, TelemetryLog
+from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
 from quadpath_interfaces.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE, open_session
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import COMP_AUTOPILOT, LOOPBACK, UdpEndpoint, mavlink

@@ -17,11 +17,11 @@ import math
 from enum import Enum
 from typing import NamedTuple
 
-from quadpath_interfaces.airframe import Airframe
 from autopilot.estimator import Estimate
 from autopilot.mixer import mix_corrections
 from autopilot.params import ParamStore
 from autopilot.pid import PID
+from quadpath_interfaces.airframe import Airframe
 from quadpath_interfaces.frames import wrap_pi
 
 
@@ -105,8 +105,8 @@ class Table3Cascade:
         lim = self.tilt_max
         theta_cmd = self.vel_kp * (u_d - s.u) - self.vel_kd * est.du
         phi_cmd = -(self.vel_kp * (v_d - s.v) - self.vel_kd * est.dv)
-        theta_cmd = lim if theta_cmd > lim else (-lim if theta_cmd < -lim else theta_cmd)
-        phi_cmd = lim if phi_cmd > lim else (-lim if phi_cmd < -lim else phi_cmd)
+        theta_cmd = min(max(theta_cmd, -lim), lim)
+        phi_cmd = min(max(phi_cmd, -lim), lim)
         u_phi = self.roll.update(phi_cmd - s.phi, s.p, dt)
         u_theta = self.pitch.update(theta_cmd - s.theta, s.q, dt)
         u_psi = self.yaw.update(wrap_pi(target.yaw - s.psi), s.r, dt)

@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from enum import Enum, IntEnum
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 from autopilot.cascade import CascadeTarget, Horizontal
 from autopilot.estimator import Estimate
@@ -310,7 +311,7 @@ class Commander:
         """RTL's progress: climb (or stay higher) where it began, then return over home at that
         altitude; True once there.  One phase change per tick."""
         hx, hy = self.home_xy
-        x, y, z, yaw = self._hold
+        _, _, z, yaw = self._hold
         if self._rtl_phase == RtlPhase.CLIMB:
             if s.z >= z - 0.3:
                 self._rtl_phase = RtlPhase.RETURN
@@ -354,8 +355,10 @@ class Commander:
             ref[3] += sp.yaw_rate * dt
         if sp.position_xy is not None:
             ref[0], ref[1] = sp.position_xy
-            ff = sp.velocity_xy if sp.velocity_xy is not None and sp.velocity_frame == VelocityFrame.WORLD else (0.0, 0.0)
-            return Demand(DemandKind.CASCADE, CascadeTarget(Horizontal.POSITION, ref[0], ref[1], ref[2], ref[3], ff[0], ff[1]))
+            world_ff = sp.velocity_xy is not None and sp.velocity_frame == VelocityFrame.WORLD
+            ff = sp.velocity_xy if world_ff else (0.0, 0.0)
+            target = CascadeTarget(Horizontal.POSITION, ref[0], ref[1], ref[2], ref[3], ff[0], ff[1])
+            return Demand(DemandKind.CASCADE, target)
         if sp.velocity_xy is not None:
             ref[0], ref[1] = s.x, s.y  # hold here if the velocity stream stops commanding x, y
             axes = Horizontal.VELOCITY_BODY if sp.velocity_frame == VelocityFrame.BODY else Horizontal.VELOCITY_WORLD

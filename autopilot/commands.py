@@ -16,18 +16,25 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 from autopilot.commander import Commander
 from autopilot.estimator import Estimate
 from autopilot.links import Ids, Link
 from autopilot.mission import MissionRunner
 from autopilot.telemetry import OnDemand
-from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.frames import flip_xy, flip_yaw
+from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, FORCE_ARM_MAGIC, mavlink
-from quadpath_interfaces.mission_items import (GLOBAL_FRAMES, GLOBAL_RELATIVE_FRAMES, height_above_home, is_local,
-                                               north_east, xy_from_int)
+from quadpath_interfaces.mission_items import (
+    GLOBAL_FRAMES,
+    GLOBAL_RELATIVE_FRAMES,
+    height_above_home,
+    is_local,
+    north_east,
+    xy_from_int,
+)
 from quadpath_interfaces.px4 import FlightMode, mode_from_parts
 
 log = logging.getLogger(__name__)
@@ -64,8 +71,7 @@ class Command(NamedTuple):
         return self.params[i - 1]
 
     def given(self, i: int) -> bool:
-        v = self.params[i - 1]
-        return v == v and not math.isinf(v)
+        return math.isfinite(self.params[i - 1])
 
 
 class Answer(NamedTuple):

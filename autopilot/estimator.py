@@ -45,7 +45,7 @@ class GroundTruthEstimator:
         state = VehicleState.from_ned(t, (o.x, o.y, o.z), (o.vx, o.vy, o.vz),
                                       (o.rollspeed, o.pitchspeed, o.yawspeed),
                                       quaternion_to_euler(qw, qx, qy, qz))
-        fx, fy, fz = flip(*self._accel)  # specific force, paper body frame
+        fx, fy, _ = flip(*self._accel)  # specific force, paper body frame
         g = self.gravity
         u, v, w, p, q, r = state.u, state.v, state.w, state.p, state.q, state.r
         sf, cf = math.sin(state.phi), math.cos(state.phi)

@@ -22,7 +22,6 @@ import json
 import logging
 import time
 
-from quadpath_interfaces.airframe import Airframe
 from autopilot.battery import Battery
 from autopilot.cascade import CascadeTarget, Table3Cascade
 from autopilot.commander import Commander, DemandKind
@@ -37,6 +36,7 @@ from autopilot.params import ParamProtocol, ParamStore
 from autopilot.setpoints import SetpointRejected, decode_actuator_target, decode_position_target
 from autopilot.snapshot import VehicleSnapshot
 from autopilot.telemetry import OnDemand, Telemetry, heartbeat
+from quadpath_interfaces.airframe import Airframe
 from quadpath_interfaces.bus import autopilot_status_key
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, COMP_SIMULATOR, SocketWaiter, UdpEndpoint, mavlink
@@ -133,7 +133,7 @@ class FlightController:
 
     def _param_changed(self, name: str, value: float) -> None:
         if name == "QP_LINK_LAT_MS" and self.lockstep is not None:
-            self.lockstep.latency_us = int(round(value * 1000))
+            self.lockstep.latency_us = round(value * 1000)
 
     # --- lockstep client ------------------------------------------------------------------------
     def register_lockstep_client(self, link: Link, addr: tuple[str, int], interval_us: int) -> int:
@@ -141,7 +141,7 @@ class FlightController:
         if self.lockstep is not None:
             self.unregister_lockstep_client("registering again")
         self.lockstep = LockstepClient(addr, M.MAVLINK_MSG_ID_ODOMETRY, interval_us,
-                                       int(round(self.params["QP_LINK_LAT_MS"] * 1000)))
+                                       round(self.params["QP_LINK_LAT_MS"] * 1000))
         self._lockstep_link = link
         # the first sample at the very next tick: a campaign run starts where the vehicle was reset
         start = self.time_us if self.last_tick_us is None else self.last_tick_us + 1
@@ -308,7 +308,8 @@ class FlightController:
     def _publish_status(self, view: VehicleSnapshot) -> None:
         c = view.commander
         status = {"t": view.time_us * 1e-6, "mode": c.mode.label, "armed": c.armed,
-                  "landed_state": c.landed_state.name, "failsafe": c.failsafe, "motor_percent": list(view.motor_percent),
+                  "landed_state": c.landed_state.name, "failsafe": c.failsafe,
+                  "motor_percent": list(view.motor_percent),
                   "target": _target_status(view.cascade_target),
                   "lockstep": None if self.lockstep is None else
                   {"answered": self.lockstep.answered, "misses": self.lockstep.misses},

@@ -80,7 +80,7 @@ class Link:
 
     def __post_init__(self):
         for msg_id, hz in DEFAULT_RATES[self.mode].items():
-            self.streams[msg_id] = Stream(int(round(1e6 / hz)))
+            self.streams[msg_id] = Stream(round(1e6 / hz))
 
     def keep_only(self, msg_ids) -> None:
         """Stop every stream but these (e.g. a quiet GCS link: HEARTBEAT only)."""
@@ -90,7 +90,7 @@ class Link:
 
     def default_interval_us(self, msg_id: int) -> int | None:
         hz = DEFAULT_RATES[self.mode].get(msg_id)
-        return None if hz is None else int(round(1e6 / hz))
+        return None if hz is None else round(1e6 / hz)
 
     def set_interval(self, msg_id: int, interval_us: float, now_us: int) -> None:
         """SET_MESSAGE_INTERVAL semantics: -1 stops, 0 restores the default, else µs between sends.

@@ -2,16 +2,18 @@
 
 Supported items: NAV_WAYPOINT, NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH, in frames GLOBAL_INT,
 GLOBAL_RELATIVE_ALT_INT (and their non-INT twins) and LOCAL_NED, read as quadpath_interfaces.mission_items
-reads them (lat/lon 0/0 leaves the position free).  A waypoint is reached inside its acceptance radius
-(param2, else NAV_ACC_RAD), then held for param1 seconds.  The vehicle faces the next waypoint while it flies there, as PX4's default MIS_YAWMODE does.
+reads them (lat/lon 0/0 leaves the position free).  A waypoint is reached inside its acceptance
+radius (param2, else NAV_ACC_RAD), then held for param1 seconds.  The vehicle faces the next
+waypoint while it flies there, as PX4's default MIS_YAWMODE does.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 from autopilot.cascade import CascadeTarget, Horizontal
 from quadpath_interfaces.frames import flip_xy, flip_yaw, flip_z
@@ -46,7 +48,7 @@ class MissionItem:
     mission_type: int = 0
 
     @classmethod
-    def from_message(cls, msg) -> "MissionItem":
+    def from_message(cls, msg) -> MissionItem:
         x, y = msg.x, msg.y
         if msg.get_type() == "MISSION_ITEM":  # float lat/lon or m (deprecated message): as the INT one
             x, y = xy_to_int(msg.frame, msg.x, msg.y)

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from autopilot.links import Ids, Link
 from autopilot.mission import MissionItem, MissionRunner
@@ -83,10 +83,9 @@ class MissionTransfer:
             self.store.replace([])
             self._ack(link, sender, M.MAV_MISSION_ACCEPTED)
             self.notify(M.MAV_SEVERITY_INFO, "Mission cleared")
-        elif kind == "MISSION_SET_CURRENT":
-            if 0 <= msg.seq < len(self.store.items):
-                self.store.current_seq = msg.seq
-                link.endpoint.send(self.mission_current())
+        elif kind == "MISSION_SET_CURRENT" and 0 <= msg.seq < len(self.store.items):
+            self.store.current_seq = msg.seq
+            link.endpoint.send(self.mission_current())
         # MISSION_ACK from a GCS ends its download: nothing to do
 
     # --- upload ---------------------------------------------------------------------------------

@@ -12,9 +12,10 @@ import logging
 import math
 import struct
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 try:
     import tomllib
@@ -133,7 +134,7 @@ class ParamStore:
         if not math.isfinite(value):
             return False, f"{name}: not a finite number"
         if spec.kind == INT32:
-            value = float(int(round(value)))
+            value = float(round(value))
         if not spec.minimum <= value <= spec.maximum:
             return False, f"{name}: {value:g} outside [{spec.minimum:g}, {spec.maximum:g}]"
         self.values[name] = value

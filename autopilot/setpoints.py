@@ -19,8 +19,8 @@ import math
 from dataclasses import dataclass
 from enum import Enum
 
-from quadpath_interfaces.airframe import Airframe
 from quadpath_interfaces.actuator_controls import from_controls
+from quadpath_interfaces.airframe import Airframe
 from quadpath_interfaces.frames import flip_xy, flip_yaw, flip_z
 from quadpath_interfaces.mavlink import mavlink
 from quadpath_interfaces.records import ThrustTorque
@@ -63,7 +63,7 @@ class MotionSetpoint:
 def _used(mask: int, bit: int, value: float) -> bool:
     if mask & bit:
         return False
-    if value != value:  # NaN: ignored
+    if math.isnan(value):  # ignored
         return False
     if math.isinf(value):
         raise SetpointRejected("infinite value")
@@ -108,7 +108,7 @@ def decode_actuator_target(msg, airframe: Airframe) -> ThrustTorque:
         raise SetpointRejected(f"actuator group {msg.group_mlx} unsupported (0)")
     controls = []
     for value in msg.controls[:4]:
-        if value != value:
+        if math.isnan(value):
             value = 0.0
         if math.isinf(value):
             raise SetpointRejected("infinite actuator control")

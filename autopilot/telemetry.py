@@ -4,7 +4,8 @@ and MAVProxy read), each built from a VehicleSnapshot: the vehicle at one moment
 from __future__ import annotations
 
 import math
-from typing import Callable, Protocol
+from collections.abc import Callable
+from typing import Protocol
 
 from autopilot.cascade import Horizontal
 from autopilot.snapshot import VehicleSnapshot
@@ -161,11 +162,11 @@ def global_position(v: VehicleSnapshot):
     s = e.state
     lat, lon, alt = v.home.to_global(*flip(s.x, s.y, s.z))
     vn, ve, vd = e.velocity_ned
-    hdg = int(round(math.degrees(flip_yaw(s.psi)) * 100.0)) % 36000
-    return M.MAVLink_global_position_int_message(v.time_ms, int(round(lat * 1e7)), int(round(lon * 1e7)),
-                                                 int(round(alt * 1000)), int(round(s.z * 1000)),
-                                                 int(round(vn * 100)), int(round(ve * 100)),
-                                                 int(round(vd * 100)), hdg)
+    hdg = round(math.degrees(flip_yaw(s.psi)) * 100.0) % 36000
+    return M.MAVLink_global_position_int_message(v.time_ms, round(lat * 1e7), round(lon * 1e7),
+                                                 round(alt * 1000), round(s.z * 1000),
+                                                 round(vn * 100), round(ve * 100),
+                                                 round(vd * 100), hdg)
 
 
 def odometry(v: VehicleSnapshot):
@@ -186,15 +187,15 @@ def gps_raw(v: VehicleSnapshot):
     s = e.state
     lat, lon, alt = v.home.to_global(*flip(s.x, s.y, s.z))
     vn, ve, _ = e.velocity_ned
-    return M.MAVLink_gps_raw_int_message(v.time_us, M.GPS_FIX_TYPE_3D_FIX, int(round(lat * 1e7)),
-                                         int(round(lon * 1e7)), int(round(alt * 1000)), 80, 120,
-                                         int(round(math.hypot(vn, ve) * 100)), course_over_ground_cdeg(vn, ve), 12)
+    return M.MAVLink_gps_raw_int_message(v.time_us, M.GPS_FIX_TYPE_3D_FIX, round(lat * 1e7),
+                                         round(lon * 1e7), round(alt * 1000), 80, 120,
+                                         round(math.hypot(vn, ve) * 100), course_over_ground_cdeg(vn, ve), 12)
 
 
 def home_position(v: VehicleSnapshot):
     home = v.home
-    return M.MAVLink_home_position_message(int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)),
-                                           int(round(home.alt_m * 1000)), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
+    return M.MAVLink_home_position_message(round(home.lat_deg * 1e7), round(home.lon_deg * 1e7),
+                                           round(home.alt_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
                                            0.0, 0.0, 0.0, v.time_us)
 
 
@@ -213,8 +214,8 @@ def vfr_hud(v: VehicleSnapshot):
     s = e.state
     vn, ve, vd = e.velocity_ned
     _, _, alt = v.home.to_global(*flip(s.x, s.y, s.z))
-    hdg = int(round(math.degrees(flip_yaw(s.psi)))) % 360
-    throttle = int(round(sum(v.motor_percent) / 4.0))
+    hdg = round(math.degrees(flip_yaw(s.psi))) % 360
+    throttle = round(sum(v.motor_percent) / 4.0)
     return M.MAVLink_vfr_hud_message(0.0, math.hypot(vn, ve), hdg, throttle, alt, flip_z(vd))
 
 

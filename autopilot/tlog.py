@@ -9,8 +9,8 @@ from __future__ import annotations
 import logging
 import struct
 import time
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 from quadpath_interfaces.mavlink import MAX_DATAGRAMS_PER_READ, UdpEndpoint, frame_length
 
@@ -32,7 +32,7 @@ class TelemetryLog:
     def __init__(self, path: Path | str):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(self.path, "wb")
+        self._fh = open(self.path, "wb")  # noqa: SIM115 - open for the link's life, closed by close()
         self._flushed = time.monotonic()
         self.records = 0
 

@@ -11,12 +11,15 @@ from quadpath_interfaces.frames import flip
 from quadpath_interfaces.records import ThrustTorque
 
 
+def _unit(value: float) -> float:
+    return min(max(value, -1.0), 1.0)
+
+
 def to_controls(setpoint: ThrustTorque, airframe: Airframe) -> list[float]:
     """A paper-frame thrust/torque setpoint -> controls[0..7] (clipped to the representable range)."""
     thrust, t_roll, t_pitch, t_yaw = setpoint.to_frd()
     mr, mp, my = airframe.max_torques
-    clip = lambda v: min(max(v, -1.0), 1.0)  # noqa: E731
-    return [clip(t_roll / mr), clip(t_pitch / mp), clip(t_yaw / my),
+    return [_unit(t_roll / mr), _unit(t_pitch / mp), _unit(t_yaw / my),
             min(max(thrust / airframe.max_thrust, 0.0), 1.0), 0.0, 0.0, 0.0, 0.0]
 
 

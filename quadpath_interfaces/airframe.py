@@ -71,8 +71,7 @@ class Airframe:
     # --- motor map ------------------------------------------------------------------------------
     def steady_rpm(self, percent: float) -> float:
         """Quad-Sim's throttle map: clip to [0, 100] %, cut off below 5 %, then linear."""
-        if percent >= 100.0:
-            percent = 100.0
+        percent = min(percent, 100.0)  # NaN stays NaN
         if percent < self.cutoff_percent:
             return 0.0
         return self.rpm_per_percent * percent + self.rpm_offset

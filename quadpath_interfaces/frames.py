@@ -71,7 +71,7 @@ def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, f
 def quaternion_to_euler(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
     """Unit quaternion (w, x, y, z) -> ZYX Euler angles (roll, pitch, yaw)."""
     sinp = 2.0 * (w * y - z * x)
-    sinp = 1.0 if sinp > 1.0 else (-1.0 if sinp < -1.0 else sinp)
+    sinp = min(max(sinp, -1.0), 1.0)
     roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return roll, math.asin(sinp), yaw

@@ -16,7 +16,7 @@ def course_over_ground_cdeg(v_north: float, v_east: float) -> int:
     or COURSE_UNKNOWN below COURSE_MIN_SPEED_MPS."""
     if math.hypot(v_north, v_east) <= COURSE_MIN_SPEED_MPS:
         return COURSE_UNKNOWN
-    return int(round(math.degrees(math.atan2(v_east, v_north)) * 100)) % 36000
+    return round(math.degrees(math.atan2(v_east, v_north)) * 100) % 36000
 
 
 class Home(NamedTuple):
@@ -27,7 +27,7 @@ class Home(NamedTuple):
     alt_m: float = 488.0  # AMSL
 
     @classmethod
-    def parse(cls, text: str) -> "Home":
+    def parse(cls, text: str) -> Home:
         """'lat,lon,alt' in degrees and metres."""
         try:
             lat, lon, alt = (float(v) for v in text.split(","))

@@ -14,9 +14,9 @@ import select
 import socket
 import time
 
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink.dialects.v20 import common as mavlink  # noqa: E402  (needs MAVLINK20 first)
+from pymavlink.dialects.v20 import common as mavlink
 
+os.environ.setdefault("MAVLINK20", "1")  # pymavlink.mavutil, where a program uses it, speaks MAVLink 2 too
 log = logging.getLogger(__name__)
 
 LOOPBACK = "127.0.0.1"
@@ -177,7 +177,7 @@ class UdpEndpoint:
         for frame in frames:
             try:
                 msg = decode(bytearray(frame))
-            except Exception:  # a bad CRC or length (MAVError), or pymavlink failing on odd input
+            except Exception:  # noqa: BLE001 - a bad CRC or length (MAVError), or pymavlink failing on odd input
                 self.rx_dropped += 1
                 continue
             if msg.get_msgId() < 0:  # an id the dialect does not know

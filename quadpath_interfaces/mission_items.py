@@ -53,7 +53,7 @@ def xy_from_int(frame: int | None, x: float, y: float) -> tuple[float, float]:
 def xy_to_int(frame: int | None, x: float, y: float) -> tuple[int, int]:
     """m or degrees -> an INT message's x, y (MISSION_ITEM's floats as MISSION_ITEM_INT carries them)."""
     scale = LOCAL_INT_PER_M if is_local(frame) else GLOBAL_INT_PER_DEG
-    return int(round(x * scale)), int(round(y * scale))
+    return round(x * scale), round(y * scale)
 
 
 def north_east(frame: int | None, x: float, y: float, home: Home) -> tuple[float, float]:

@@ -31,7 +31,7 @@ class VehicleState(NamedTuple):
     psi: float
 
     @classmethod
-    def from_ned(cls, t, position_ned, velocity_frd, rates_frd, euler_ned) -> "VehicleState":
+    def from_ned(cls, t, position_ned, velocity_frd, rates_frd, euler_ned) -> VehicleState:
         """Build from MAVLink conventions: NED position, FRD body velocity and rates, NED Euler."""
         x, y, z = flip(*position_ned)
         u, v, w = flip(*velocity_frd)

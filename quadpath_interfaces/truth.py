@@ -36,7 +36,7 @@ class TruthLogWriter:
     def __init__(self, path: str | Path, header: dict[str, Any], flush_rows: int = 250):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(self.path, "wb")
+        self._fh = open(self.path, "wb")  # noqa: SIM115 - open for the run's life, closed by close()
         head = dict(header)
         head["columns"] = list(COLUMNS)
         self._fh.write(MAGIC)
@@ -72,7 +72,7 @@ class TruthLog:
         self._index = {name: i for i, name in enumerate(header["columns"])}
 
     @classmethod
-    def read(cls, path: str | Path) -> "TruthLog":
+    def read(cls, path: str | Path) -> TruthLog:
         raw = Path(path).read_bytes()
         if not raw.startswith(MAGIC):
             raise ValueError(f"{path}: not a quadpath truth log")

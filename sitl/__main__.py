@@ -10,14 +10,14 @@ import sys
 from pathlib import Path
 
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
+from quadpath_interfaces.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE, open_session
+from quadpath_interfaces.geodesy import Home
+from quadpath_interfaces.mavlink import COMP_SIMULATOR, LOOPBACK, UdpEndpoint
 from sitl.hil_link import HilServer, RunLimits
 from sitl.sensors import SensorSuite
 from sitl.simulation import InitialState, Simulation
 from sitl.truth import TruthRecorder
 from sitl.wind import make_wind
-from quadpath_interfaces.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE, open_session
-from quadpath_interfaces.geodesy import Home
-from quadpath_interfaces.mavlink import COMP_SIMULATOR, LOOPBACK, UdpEndpoint
 
 log = logging.getLogger("sitl")
 

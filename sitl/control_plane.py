@@ -18,10 +18,10 @@ import json
 import logging
 from pathlib import Path
 
-from sitl.simulation import InitialState
-from sitl.wind import make_wind
 from quadpath_interfaces.bus import reply_json, sim_key
 from quadpath_interfaces.frames import flip
+from sitl.simulation import InitialState
+from sitl.wind import make_wind
 
 log = logging.getLogger(__name__)
 
@@ -36,9 +36,9 @@ class ControlPlane:
             try:
                 payload = json.loads(query.payload.to_bytes()) if query.payload is not None else {}
                 if not isinstance(payload, dict):
-                    raise ValueError("payload must be a JSON object")
+                    raise TypeError("payload must be a JSON object")
                 answer = {"ok": True, **self.handle(server, op, payload)}
-            except Exception as exc:  # a bad request is answered, never fatal
+            except Exception as exc:  # noqa: BLE001 - a bad request is answered, never fatal
                 answer = {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
             reply_json(query, answer)
 

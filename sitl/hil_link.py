@@ -15,9 +15,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from quadpath_interfaces.mavlink import SocketWaiter, UdpEndpoint, mavlink
 from sitl.sensors import SensorSuite
 from sitl.simulation import Simulation
-from quadpath_interfaces.mavlink import SocketWaiter, UdpEndpoint, mavlink
 
 log = logging.getLogger(__name__)
 
@@ -173,7 +173,7 @@ class HilServer:
             elif interval_us == 0:
                 self.ground_truth_every = 1
             else:
-                self.ground_truth_every = max(int(round(interval_us / self.sim.hil_period_us)), 1)
+                self.ground_truth_every = max(round(interval_us / self.sim.hil_period_us), 1)
         else:
             result = mavlink.MAV_RESULT_UNSUPPORTED
         self.link.send(mavlink.MAVLink_command_ack_message(msg.command, result, 255, 0,

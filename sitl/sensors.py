@@ -40,8 +40,8 @@ class SensorSuite:
     def __init__(self, home: Home, hil_rate_hz: float = 250.0, slow_rate_hz: float = 50.0,
                  gps_rate_hz: float = 10.0, earth_field_gauss=(0.21, 0.0, 0.43)):
         self.home = home
-        self.slow_every = max(int(round(hil_rate_hz / slow_rate_hz)), 1)
-        self.gps_every = max(int(round(hil_rate_hz / gps_rate_hz)), 1)
+        self.slow_every = max(round(hil_rate_hz / slow_rate_hz), 1)
+        self.gps_every = max(round(hil_rate_hz / gps_rate_hz), 1)
         self.earth_field = earth_field_gauss  # NED, gauss
 
     def messages(self, step: int, t_us: int, quad, gt_every: int) -> list:
@@ -60,14 +60,14 @@ class SensorSuite:
         lat, lon, alt = self.home.to_global(*pos_ned)
         if gt_every and step % gt_every == 0:
             out.append(mavlink.MAVLink_hil_state_quaternion_message(
-                t_us, [qw, qx, qy, qz], *rates_frd, int(round(lat * 1e7)), int(round(lon * 1e7)),
-                int(round(alt * 1000.0)), *(int(round(v * 100.0)) for v in vel_ned), 0, 0,
-                *(int(round(a / 9.80665 * 1000.0)) for a in acc_frd)))
+                t_us, [qw, qx, qy, qz], *rates_frd, round(lat * 1e7), round(lon * 1e7),
+                round(alt * 1000.0), *(round(v * 100.0) for v in vel_ned), 0, 0,
+                *(round(a / 9.80665 * 1000.0) for a in acc_frd)))
         if step % self.gps_every == 0:
             ground = math.hypot(vel_ned[0], vel_ned[1])
             out.append(mavlink.MAVLink_hil_gps_message(
-                t_us, 3, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)), 30, 40,
-                int(round(ground * 100.0)), *(int(round(v * 100.0)) for v in vel_ned),
+                t_us, 3, round(lat * 1e7), round(lon * 1e7), round(alt * 1000.0), 30, 40,
+                round(ground * 100.0), *(round(v * 100.0) for v in vel_ned),
                 course_over_ground_cdeg(vel_ned[0], vel_ned[1]), 12, 0, 0))
         fields = ACCEL_BITS | GYRO_BITS
         mag = (0.0, 0.0, 0.0)

@@ -11,8 +11,8 @@ import math
 from dataclasses import dataclass
 
 from quadpath_interfaces.airframe import Airframe
-from sitl.dynamics import Quadrotor
 from quadpath_interfaces.frames import flip, flip_euler, flip_yaw
+from sitl.dynamics import Quadrotor
 
 
 @dataclass(frozen=True)
@@ -27,7 +27,7 @@ class InitialState:
     rpm: float | None = None  # all four motors; default: hover airborne, stopped on the ground
 
     @classmethod
-    def from_dict(cls, d: dict) -> "InitialState":
+    def from_dict(cls, d: dict) -> InitialState:
         pos = d.get("position_ned", (0.0, 0.0, 0.0))
         if len(pos) != 3 or not all(math.isfinite(float(v)) for v in pos):
             raise ValueError("position_ned must be three finite numbers")
@@ -46,7 +46,7 @@ class Simulation:
         self.quad = Quadrotor(airframe, dt)
         self.dt = dt
         self.hil_period_us = hil_period_us
-        self.physics_per_hil = int(round(hil_period_us * 1e-6 / dt))
+        self.physics_per_hil = round(hil_period_us * 1e-6 / dt)
         if abs(self.physics_per_hil * dt - hil_period_us * 1e-6) > 1e-12:
             raise ValueError("the HIL period must be a whole number of physics steps")
         self.hil_step = 0

@@ -4,7 +4,8 @@ and the valid frames around them still come through."""
 
 from __future__ import annotations
 
-from quadpath_interfaces.mavlink import UdpEndpoint, mavlink as M, split_frames
+from quadpath_interfaces.mavlink import UdpEndpoint, split_frames
+from quadpath_interfaces.mavlink import mavlink as M
 
 SENDER = M.MAVLink(None, 255, 190)
 
