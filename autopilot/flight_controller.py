@@ -35,7 +35,7 @@ from autopilot.mixer import ThrustTorqueAllocator
 from autopilot.params import ParamProtocol, ParamStore
 from autopilot.setpoints import SetpointRejected, decode_actuator_target, decode_position_target
 from autopilot.snapshot import VehicleSnapshot
-from autopilot.telemetry import OnDemand, Telemetry, heartbeat
+from autopilot.telemetry import OnDemand, Telemetry, heartbeat, odometry_message
 from quadpath_interfaces.airframe import Airframe
 from quadpath_interfaces.bus import autopilot_status_key
 from quadpath_interfaces.geodesy import Home
@@ -268,10 +268,13 @@ class FlightController:
         # --- off the critical path ---
         self.last_tick_us = t_us
         self._last_tick_wall = time.perf_counter()
-        view = self.snapshot()  # what this tick's telemetry tells
-        self._send_telemetry(due, view)
+        status_due = self._status_pub is not None and t_us >= self._next_status_us
+        view = None
+        if status_due or any(ids for _, ids in due):
+            view = self.snapshot()  # what this tick's telemetry tells, built once (and only if asked for)
+            self._send_telemetry(due, view)
         self.battery.update(self.motor_percent, dt)
-        if self._status_pub is not None and t_us >= self._next_status_us:
+        if status_due:
             self._next_status_us = t_us + self._status_every_us
             self._publish_status(view)
 
@@ -282,7 +285,7 @@ class FlightController:
         for link, ids in due:
             if link is self._lockstep_link and M.MAVLINK_MSG_ID_ODOMETRY in ids and self.estimate is not None:
                 ids.remove(M.MAVLINK_MSG_ID_ODOMETRY)
-                link.endpoint.send(self.telemetry.build(M.MAVLINK_MSG_ID_ODOMETRY, self.snapshot()))
+                link.endpoint.send(odometry_message(t_us, self.estimate))
                 self.lockstep.sample_sent(t_us)
 
     def _motors(self, demand, dt: float) -> list[float]:

@@ -1,9 +1,11 @@
 """What telemetry knows about the vehicle: one frozen record of a moment.
 
-The flight controller builds a ``VehicleSnapshot`` once per control tick, after the actuator message
-(everything the tick's telemetry says comes from it), and builds a fresh one for a message asked for
-between ticks (REQUEST_MESSAGE, MISSION_SET_CURRENT), so an answer tells the state it is given in.
-Message builders read only this record, never the flight controller's live parts.
+The flight controller builds a ``VehicleSnapshot`` at most once per control tick, after the actuator
+message, when the tick has telemetry or a status to send (everything they say comes from it), and a
+fresh one for a message asked for between ticks (REQUEST_MESSAGE, MISSION_SET_CURRENT), so an answer
+tells the state it is given in.  Message builders read only this record, never the flight
+controller's live parts.  (The lockstep sample, ODOMETRY before the tick's control, needs only the
+clock and the estimate.)
 """
 
 from __future__ import annotations

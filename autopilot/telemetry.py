@@ -8,6 +8,7 @@ from collections.abc import Callable
 from typing import Protocol
 
 from autopilot.cascade import Horizontal
+from autopilot.estimator import Estimate
 from autopilot.snapshot import VehicleSnapshot
 from quadpath_interfaces.frames import euler_to_quaternion, flip, flip_euler, flip_xy, flip_yaw, flip_z
 from quadpath_interfaces.geodesy import course_over_ground_cdeg
@@ -170,11 +171,16 @@ def global_position(v: VehicleSnapshot):
 
 
 def odometry(v: VehicleSnapshot):
-    e = v.estimate
+    return odometry_message(v.time_us, v.estimate)
+
+
+def odometry_message(time_us: int, e: Estimate | None):
+    """ODOMETRY needs only the clock and the estimate: the lockstep sample is built from those
+    alone, before the tick's control, without a whole snapshot."""
     if e is None:
         return None
     s = e.state
-    return M.MAVLink_odometry_message(v.time_us, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD,
+    return M.MAVLink_odometry_message(time_us, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD,
                                       *flip(s.x, s.y, s.z), list(e.quaternion), *flip(s.u, s.v, s.w),
                                       *flip(s.p, s.q, s.r), NAN_COVARIANCE, NAN_COVARIANCE, 0,
                                       M.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100)
