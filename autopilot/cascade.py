@@ -14,28 +14,47 @@ same as Quad-Sim's unwrapped error while it also survives ψ crossing ±π betwe
 from __future__ import annotations
 
 import math
+from enum import Enum
 from typing import NamedTuple
 
-from quadpath_interfaces.airframe import Airframe
 from autopilot.estimator import Estimate
 from autopilot.mixer import mix_corrections
 from autopilot.params import ParamStore
 from autopilot.pid import PID
+from quadpath_interfaces.airframe import Airframe
 from quadpath_interfaces.frames import wrap_pi
 
 
-class CascadeTarget(NamedTuple):
-    """What the cascade tracks, paper world frame.  ``horizontal`` says how (hx, hy) are read:
-    "position" (x, y in m, plus world-velocity feed-forward ff), "velocity-world" (ẋ, ẏ) or
-    "velocity-body" (u, v: forward and left, relative to the current heading)."""
+class Horizontal(str, Enum):
+    """How a CascadeTarget's (hx, hy) are read (the values are the status JSON's words)."""
 
-    horizontal: str
+    POSITION = "position"  # x, y in m, plus a world-velocity feed-forward ff
+    VELOCITY_WORLD = "velocity-world"  # ẋ, ẏ
+    VELOCITY_BODY = "velocity-body"  # u, v: forward and left, relative to the current heading
+
+
+class CascadeTarget(NamedTuple):
+    """What the cascade tracks, paper world frame; ``horizontal`` says how (hx, hy) are read."""
+
+    horizontal: Horizontal
     hx: float
     hy: float
     z: float  # altitude reference, m (up)
     yaw: float  # ψ reference, rad
     ff_x: float = 0.0
     ff_y: float = 0.0
+
+
+class CascadeReferences(NamedTuple):
+    """The references the cascade computed in its last update (ATTITUDE_TARGET, status)."""
+
+    u_d: float  # body velocity demand, m/s
+    v_d: float
+    phi_cmd: float  # attitude commands, rad
+    theta_cmd: float
+    yaw_ref: float
+    z_ref: float  # altitude reference, m
+    u_z: float  # collective, %
 
 
 class Table3Cascade:
@@ -48,7 +67,7 @@ class Table3Cascade:
         self.altitude = PID(0, 0, 0, 0)
         self._load_gains()
         params.on_change(lambda name, value: self._load_gains())
-        self.last = {}  # references of the last update, for telemetry and status
+        self.last: CascadeReferences | None = None
 
     def _load_gains(self) -> None:
         p = self.params
@@ -67,10 +86,10 @@ class Table3Cascade:
 
     def body_velocity_demand(self, s, target: CascadeTarget) -> tuple[float, float]:
         """(u_d, v_d): Quad-Sim's position controller rotates world errors by the measured ψ."""
-        if target.horizontal == "velocity-body":
+        if target.horizontal == Horizontal.VELOCITY_BODY:
             return target.hx, target.hy
         c, sn = math.cos(s.psi), math.sin(s.psi)
-        if target.horizontal == "position":
+        if target.horizontal == Horizontal.POSITION:
             ex = self.pos_kp * (target.hx - s.x) + target.ff_x
             ey = self.pos_kp * (target.hy - s.y) + target.ff_y
             norm = math.hypot(ex, ey)
@@ -86,12 +105,11 @@ class Table3Cascade:
         lim = self.tilt_max
         theta_cmd = self.vel_kp * (u_d - s.u) - self.vel_kd * est.du
         phi_cmd = -(self.vel_kp * (v_d - s.v) - self.vel_kd * est.dv)
-        theta_cmd = lim if theta_cmd > lim else (-lim if theta_cmd < -lim else theta_cmd)
-        phi_cmd = lim if phi_cmd > lim else (-lim if phi_cmd < -lim else phi_cmd)
+        theta_cmd = min(max(theta_cmd, -lim), lim)
+        phi_cmd = min(max(phi_cmd, -lim), lim)
         u_phi = self.roll.update(phi_cmd - s.phi, s.p, dt)
         u_theta = self.pitch.update(theta_cmd - s.theta, s.q, dt)
         u_psi = self.yaw.update(wrap_pi(target.yaw - s.psi), s.r, dt)
         u_z = self.hover + self.altitude.update(target.z - s.z, est.climb_rate, dt)
-        self.last = {"u_d": u_d, "v_d": v_d, "phi_cmd": phi_cmd, "theta_cmd": theta_cmd,
-                     "yaw_ref": target.yaw, "z_ref": target.z, "u_z": u_z}
+        self.last = CascadeReferences(u_d, v_d, phi_cmd, theta_cmd, target.yaw, target.z, u_z)
         return [min(max(m, 0.0), 100.0) for m in mix_corrections(self.layout, u_z, u_phi, u_theta, u_psi)]

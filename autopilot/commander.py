@@ -15,13 +15,15 @@ from __future__ import annotations
 
 import logging
 import math
-from enum import IntEnum
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from enum import Enum, IntEnum
+from typing import NamedTuple
 
-from autopilot.cascade import CascadeTarget
+from autopilot.cascade import CascadeTarget, Horizontal
 from autopilot.estimator import Estimate
+from autopilot.mission import HandOver
 from autopilot.params import ParamStore
-from autopilot.setpoints import MotionSetpoint
+from autopilot.setpoints import MotionSetpoint, VelocityFrame
 from quadpath_interfaces.mavlink import mavlink
 from quadpath_interfaces.px4 import FlightMode
 from quadpath_interfaces.records import ThrustTorque
@@ -38,7 +40,6 @@ LANDED_SPEED = 0.1  # m/s: below this, and on the ground or pushing down, the ve
 LANDED_TIME = 0.5  # s the landed condition must hold
 LIFTOFF_HEIGHT = 0.1  # m above the ground altitude: airborne
 TAKEOFF_REACHED = 0.1  # m from the take-off altitude: take-off done
-FORCE_MAGIC = 21196  # ARM_DISARM param2 that forces
 
 
 class LandedState(IntEnum):
@@ -51,15 +52,38 @@ class LandedState(IntEnum):
     LANDING = 4
 
 
-class Demand(NamedTuple):
-    """What the controllers do this tick: kind is "off", "idle", "cascade" or "thrust-torque"."""
+class DemandKind(str, Enum):
+    """What the controllers do this tick."""
 
-    kind: str
+    OFF = "off"  # motors stopped
+    IDLE = "idle"  # motors at QP_IDLE_THR (armed on the ground)
+    CASCADE = "cascade"  # the Table 3 cascade tracks a CascadeTarget
+    THRUST_TORQUE = "thrust-torque"  # a ThrustTorque straight to the mixer (offboard actuator control)
+
+
+class RtlPhase(str, Enum):
+    CLIMB = "climb"  # to RTL_RETURN_ALT (or stay higher) where RTL began
+    RETURN = "return"  # over home at that altitude, then AUTO.LAND
+
+
+class Demand(NamedTuple):
+    kind: DemandKind
     target: CascadeTarget | ThrustTorque | None = None
 
 
-OFF = Demand("off")
-IDLE = Demand("idle")
+OFF = Demand(DemandKind.OFF)
+IDLE = Demand(DemandKind.IDLE)
+
+
+class CommanderView(NamedTuple):
+    """The commander as telemetry sees it (HEARTBEAT, EXTENDED_SYS_STATE, SYS_STATUS, status)."""
+
+    mode: FlightMode
+    armed: bool
+    failsafe: str | None
+    landed: bool
+    landed_state: LandedState
+    offboard_direct_actuators: bool
 
 
 class Commander:
@@ -86,7 +110,7 @@ class Commander:
         self._landed_t = 0.0
         self._landed_candidate_t: float | None = None
         self._took_off = False
-        self._rtl_phase = ""
+        self._rtl_phase: RtlPhase | None = None
         self.reset_controllers = False  # read and cleared by the flight controller
 
     # --- commands -------------------------------------------------------------------------------
@@ -215,7 +239,7 @@ class Commander:
             self._offboard_ref = None
             self.failsafe = None
         elif mode == FlightMode.RTL:
-            self._rtl_phase = "climb"
+            self._rtl_phase = RtlPhase.CLIMB
             self._hold = (s.x, s.y, max(s.z, self.params["RTL_RETURN_ALT"]), s.psi)
         elif mode == FlightMode.MISSION:
             self.mission.start(t, s)
@@ -234,7 +258,7 @@ class Commander:
         demand = self._demand(t, est, dt)
         self._detect_landing(t, est, demand)
         if self.landed:
-            if self.mode == FlightMode.TAKEOFF or (self.mode == FlightMode.OFFBOARD and demand.kind != "idle"):
+            if self.mode == FlightMode.TAKEOFF or (self.mode == FlightMode.OFFBOARD and demand.kind != DemandKind.IDLE):
                 return demand  # trying to leave the ground
             if self.mode == FlightMode.MISSION and self.mission is not None and self.mission.wants_climb(s):
                 return demand
@@ -259,57 +283,65 @@ class Commander:
                 self.disarm(t, reason="landed" if self._took_off else "no takeoff")
 
     def _demand(self, t: float, est: Estimate, dt: float) -> Demand:
+        """This tick's demand, in two steps: first the hand-overs this tick's progress makes (a
+        mission to AUTO.LAND / AUTO.RTL / Hold, an RTL arriving over home to AUTO.LAND), then the
+        demand of the mode that results, computed once."""
         s = est.state
+        if self.mode == FlightMode.MISSION and self.mission is not None:
+            step = self.mission.update(t, s, dt)
+            if isinstance(step, CascadeTarget):
+                return Demand(DemandKind.CASCADE, step)
+            self._mission_hand_over(step, t, est)
+        if self.mode == FlightMode.RTL and self._rtl_arrived(s):
+            self._enter(FlightMode.LAND, t, est)
+            self._land_xy = self.home_xy  # descend over home, not where the acceptance radius began
+            dt = 0.0  # the descent ramp starts from where the vehicle is
+        return self._mode_demand(s, dt)
+
+    def _mission_hand_over(self, step: HandOver, t: float, est: Estimate) -> None:
+        if step == HandOver.LAND:
+            self._enter(FlightMode.LAND, t, est)
+            self._land_xy = self.mission.target_xy  # the land item's position, not where its radius began
+        elif step == HandOver.RTL:
+            self._enter(FlightMode.RTL, t, est)
+        else:
+            self._enter(FlightMode.LOITER, t, est)
+
+    def _rtl_arrived(self, s) -> bool:
+        """RTL's progress: climb (or stay higher) where it began, then return over home at that
+        altitude; True once there.  One phase change per tick."""
+        hx, hy = self.home_xy
+        _, _, z, yaw = self._hold
+        if self._rtl_phase == RtlPhase.CLIMB:
+            if s.z >= z - 0.3:
+                self._rtl_phase = RtlPhase.RETURN
+                self._hold = (hx, hy, z, yaw)
+            return False
+        return self._rtl_phase == RtlPhase.RETURN and math.hypot(s.x - hx, s.y - hy) < self.params["NAV_ACC_RAD"]
+
+    def _mode_demand(self, s, dt: float) -> Demand:
+        """The demand of the current mode (no mode changes here but take-off's end)."""
         mode = self.mode
         if mode == FlightMode.TAKEOFF:
             x, y, z, yaw = self._takeoff
             self._ramp_z = min(self._ramp_z + self.params["MPC_TKO_SPEED"] * dt, z)
             if abs(s.z - z) < TAKEOFF_REACHED:
                 self._hold = self._takeoff
-                self._switch(FlightMode.LOITER)
-            return Demand("cascade", CascadeTarget("position", x, y, self._ramp_z, yaw))
+                self._switch(FlightMode.LOITER)  # this tick still climbs on the ramp
+            return Demand(DemandKind.CASCADE, CascadeTarget(Horizontal.POSITION, x, y, self._ramp_z, yaw))
         if mode == FlightMode.LAND:
             self._ramp_z -= self.params["MPC_LAND_SPEED"] * dt
             x, y = self._land_xy
-            return Demand("cascade", CascadeTarget("position", x, y, self._ramp_z, self._land_yaw))
+            return Demand(DemandKind.CASCADE, CascadeTarget(Horizontal.POSITION, x, y, self._ramp_z, self._land_yaw))
         if mode == FlightMode.OFFBOARD:
             return self._offboard_demand(s, dt)
-        if mode == FlightMode.RTL:
-            return self._rtl_demand(t, est)
-        if mode == FlightMode.MISSION and self.mission is not None:
-            step = self.mission.update(t, s, dt)
-            if step == "land":
-                self._enter(FlightMode.LAND, t, est)
-                self._land_xy = self.mission.target_xy  # the land item's position, not where its radius began
-                return self._demand(t, est, dt)
-            if step == "rtl":
-                self._enter(FlightMode.RTL, t, est)
-                return self._demand(t, est, dt)
-            if step == "done":
-                self._enter(FlightMode.LOITER, t, est)
-                return self._demand(t, est, dt)
-            return Demand("cascade", step)
-        x, y, z, yaw = self._hold or (s.x, s.y, s.z, s.psi)
-        return Demand("cascade", CascadeTarget("position", x, y, z, yaw))
-
-    def _rtl_demand(self, t: float, est: Estimate) -> Demand:
-        s = est.state
-        hx, hy = self.home_xy
-        x, y, z, yaw = self._hold
-        if self._rtl_phase == "climb" and s.z >= z - 0.3:
-            self._rtl_phase = "return"
-            self._hold = (hx, hy, z, yaw)
-        elif self._rtl_phase == "return" and math.hypot(s.x - hx, s.y - hy) < self.params["NAV_ACC_RAD"]:
-            self._enter(FlightMode.LAND, t, est)
-            self._land_xy = self.home_xy  # descend over home, not where the acceptance radius began
-            return self._demand(t, est, 0.0)
-        x, y, z, yaw = self._hold
-        return Demand("cascade", CascadeTarget("position", x, y, z, yaw))
+        x, y, z, yaw = self._hold or (s.x, s.y, s.z, s.psi)  # Hold, POSCTL, RTL (its hold moves home)
+        return Demand(DemandKind.CASCADE, CascadeTarget(Horizontal.POSITION, x, y, z, yaw))
 
     def _offboard_demand(self, s, dt: float) -> Demand:
         sp = self._offboard
         if isinstance(sp, ThrustTorque):
-            return Demand("thrust-torque", sp)
+            return Demand(DemandKind.THRUST_TORQUE, sp)
         ref = self._offboard_ref
         if ref is None:
             ref = self._offboard_ref = [s.x, s.y, s.z, s.psi]
@@ -323,13 +355,15 @@ class Commander:
             ref[3] += sp.yaw_rate * dt
         if sp.position_xy is not None:
             ref[0], ref[1] = sp.position_xy
-            ff = sp.velocity_xy if sp.velocity_xy is not None and sp.velocity_frame == "world" else (0.0, 0.0)
-            return Demand("cascade", CascadeTarget("position", ref[0], ref[1], ref[2], ref[3], ff[0], ff[1]))
+            world_ff = sp.velocity_xy is not None and sp.velocity_frame == VelocityFrame.WORLD
+            ff = sp.velocity_xy if world_ff else (0.0, 0.0)
+            target = CascadeTarget(Horizontal.POSITION, ref[0], ref[1], ref[2], ref[3], ff[0], ff[1])
+            return Demand(DemandKind.CASCADE, target)
         if sp.velocity_xy is not None:
             ref[0], ref[1] = s.x, s.y  # hold here if the velocity stream stops commanding x, y
-            kind = "velocity-body" if sp.velocity_frame == "body" else "velocity-world"
-            return Demand("cascade", CascadeTarget(kind, sp.velocity_xy[0], sp.velocity_xy[1], ref[2], ref[3]))
-        return Demand("cascade", CascadeTarget("position", ref[0], ref[1], ref[2], ref[3]))
+            axes = Horizontal.VELOCITY_BODY if sp.velocity_frame == VelocityFrame.BODY else Horizontal.VELOCITY_WORLD
+            return Demand(DemandKind.CASCADE, CascadeTarget(axes, sp.velocity_xy[0], sp.velocity_xy[1], ref[2], ref[3]))
+        return Demand(DemandKind.CASCADE, CascadeTarget(Horizontal.POSITION, ref[0], ref[1], ref[2], ref[3]))
 
     # --- land detector --------------------------------------------------------------------------
     def _detect_landing(self, t: float, est: Estimate, demand: Demand | None) -> None:
@@ -344,7 +378,7 @@ class Commander:
         slow = s.speed() < LANDED_SPEED
         # Landing on something higher than home: only AUTO.LAND keeps pushing down past the vehicle;
         # a hovering vehicle at the top of an overshoot is slow too, but not landed.
-        pushing_down = (self.mode == FlightMode.LAND and demand is not None and demand.kind == "cascade"
+        pushing_down = (self.mode == FlightMode.LAND and demand is not None and demand.kind == DemandKind.CASCADE
                         and demand.target.z < s.z - 0.3)
         if slow and (height < LIFTOFF_HEIGHT or pushing_down or not self.armed):
             if self._landed_candidate_t is None:
@@ -358,6 +392,10 @@ class Commander:
                     self.notify(INFO, "Landing detected")
         else:
             self._landed_candidate_t = None
+
+    def view(self) -> CommanderView:
+        return CommanderView(self.mode, self.armed, self.failsafe, self.landed, self.landed_state,
+                             self.offboard_direct_actuators)
 
     @property
     def landed_state(self) -> LandedState:

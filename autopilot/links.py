@@ -11,6 +11,7 @@ the same messages at the same simulated instants on every machine.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from quadpath_interfaces.mavlink import UdpEndpoint, mavlink
 
@@ -53,6 +54,17 @@ DEFAULT_RATES = {
 }
 
 
+class Ids(NamedTuple):
+    """This autopilot's MAVLink address, the same on every link."""
+
+    system: int
+    component: int
+
+    def named_in(self, target_system: int, target_component: int) -> bool:
+        """A message for us, or for every system / component (0)."""
+        return target_system in (0, self.system) and target_component in (0, self.component)
+
+
 @dataclass
 class Stream:
     interval_us: int  # > 0
@@ -68,7 +80,7 @@ class Link:
 
     def __post_init__(self):
         for msg_id, hz in DEFAULT_RATES[self.mode].items():
-            self.streams[msg_id] = Stream(int(round(1e6 / hz)))
+            self.streams[msg_id] = Stream(round(1e6 / hz))
 
     def keep_only(self, msg_ids) -> None:
         """Stop every stream but these (e.g. a quiet GCS link: HEARTBEAT only)."""
@@ -78,7 +90,7 @@ class Link:
 
     def default_interval_us(self, msg_id: int) -> int | None:
         hz = DEFAULT_RATES[self.mode].get(msg_id)
-        return None if hz is None else int(round(1e6 / hz))
+        return None if hz is None else round(1e6 / hz)
 
     def set_interval(self, msg_id: int, interval_us: float, now_us: int) -> None:
         """SET_MESSAGE_INTERVAL semantics: -1 stops, 0 restores the default, else µs between sends.

@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import Enum
 
-from quadpath_interfaces.airframe import Airframe
 from quadpath_interfaces.actuator_controls import from_controls
+from quadpath_interfaces.airframe import Airframe
+from quadpath_interfaces.frames import flip_xy, flip_yaw, flip_z
 from quadpath_interfaces.mavlink import mavlink
 from quadpath_interfaces.records import ThrustTorque
 
@@ -38,13 +40,20 @@ class SetpointRejected(ValueError):
     """Why a setpoint message was dropped (counted, and told to the pilot once)."""
 
 
+class VelocityFrame(str, Enum):
+    """Axes of a setpoint's horizontal velocity: world (LOCAL_NED) or body (BODY_NED, follows the nose)."""
+
+    WORLD = "world"
+    BODY = "body"
+
+
 @dataclass(frozen=True)
 class MotionSetpoint:
     """A decoded SET_POSITION_TARGET_LOCAL_NED, paper frames; None = not commanded."""
 
     position_xy: tuple[float, float] | None = None
     velocity_xy: tuple[float, float] | None = None
-    velocity_frame: str = "world"  # "world" or "body"
+    velocity_frame: VelocityFrame = VelocityFrame.WORLD
     altitude: float | None = None
     climb_rate: float | None = None
     yaw: float | None = None
@@ -54,7 +63,7 @@ class MotionSetpoint:
 def _used(mask: int, bit: int, value: float) -> bool:
     if mask & bit:
         return False
-    if value != value:  # NaN: ignored
+    if math.isnan(value):  # ignored
         return False
     if math.isinf(value):
         raise SetpointRejected("infinite value")
@@ -83,15 +92,14 @@ def decode_position_target(msg) -> MotionSetpoint:
             raise SetpointRejected("velocity out of range")
     if has_rate and abs(msg.yaw_rate) > MAX_YAW_RATE:
         raise SetpointRejected("yaw rate out of range")
-    # NED/FRD -> paper frames: (x, y, z) -> (x, -y, -z), yaw -> -yaw
-    return MotionSetpoint(
-        position_xy=(msg.x, -msg.y) if pos[0] else None,
-        velocity_xy=(msg.vx, -msg.vy) if vel[0] else None,
-        velocity_frame="body" if frame == mavlink.MAV_FRAME_BODY_NED else "world",
-        altitude=-msg.z if has_z else None,
-        climb_rate=-msg.vz if has_vz else None,
-        yaw=-msg.yaw if has_yaw else None,
-        yaw_rate=-msg.yaw_rate if has_rate else None,
+    return MotionSetpoint(  # NED/FRD -> paper frames
+        position_xy=flip_xy(msg.x, msg.y) if pos[0] else None,
+        velocity_xy=flip_xy(msg.vx, msg.vy) if vel[0] else None,
+        velocity_frame=VelocityFrame.BODY if frame == mavlink.MAV_FRAME_BODY_NED else VelocityFrame.WORLD,
+        altitude=flip_z(msg.z) if has_z else None,
+        climb_rate=flip_z(msg.vz) if has_vz else None,
+        yaw=flip_yaw(msg.yaw) if has_yaw else None,
+        yaw_rate=flip_yaw(msg.yaw_rate) if has_rate else None,
     )
 
 
@@ -100,7 +108,7 @@ def decode_actuator_target(msg, airframe: Airframe) -> ThrustTorque:
         raise SetpointRejected(f"actuator group {msg.group_mlx} unsupported (0)")
     controls = []
     for value in msg.controls[:4]:
-        if value != value:
+        if math.isnan(value):
             value = 0.0
         if math.isinf(value):
             raise SetpointRejected("infinite actuator control")

@@ -35,8 +35,18 @@ def flip(x: float, y: float, z: float) -> tuple[float, float, float]:
     return x, -y, -z
 
 
+def flip_xy(x: float, y: float) -> tuple[float, float]:
+    """The horizontal part of ``flip``: (north, east) <-> paper (x, y), (forward, right) <-> (forward, left)."""
+    return x, -y
+
+
+def flip_z(z: float) -> float:
+    """The vertical part of ``flip``: a down component (position, velocity) <-> an up one."""
+    return -z
+
+
 def flip_yaw(yaw: float) -> float:
-    """A heading NED <-> paper frame (its own inverse): ψ_paper = −yaw_NED."""
+    """A heading, yaw rate or yaw torque, NED/FRD <-> paper frames (its own inverse)."""
     return -yaw
 
 
@@ -61,7 +71,7 @@ def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, f
 def quaternion_to_euler(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
     """Unit quaternion (w, x, y, z) -> ZYX Euler angles (roll, pitch, yaw)."""
     sinp = 2.0 * (w * y - z * x)
-    sinp = 1.0 if sinp > 1.0 else (-1.0 if sinp < -1.0 else sinp)
+    sinp = min(max(sinp, -1.0), 1.0)
     roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return roll, math.asin(sinp), yaw

@@ -11,8 +11,8 @@ import math
 from dataclasses import dataclass
 
 from quadpath_interfaces.airframe import Airframe
+from quadpath_interfaces.frames import flip, flip_euler, flip_yaw
 from sitl.dynamics import Quadrotor
-from quadpath_interfaces.frames import flip, flip_euler
 
 
 @dataclass(frozen=True)
@@ -27,7 +27,7 @@ class InitialState:
     rpm: float | None = None  # all four motors; default: hover airborne, stopped on the ground
 
     @classmethod
-    def from_dict(cls, d: dict) -> "InitialState":
+    def from_dict(cls, d: dict) -> InitialState:
         pos = d.get("position_ned", (0.0, 0.0, 0.0))
         if len(pos) != 3 or not all(math.isfinite(float(v)) for v in pos):
             raise ValueError("position_ned must be three finite numbers")
@@ -46,7 +46,7 @@ class Simulation:
         self.quad = Quadrotor(airframe, dt)
         self.dt = dt
         self.hil_period_us = hil_period_us
-        self.physics_per_hil = int(round(hil_period_us * 1e-6 / dt))
+        self.physics_per_hil = round(hil_period_us * 1e-6 / dt)
         if abs(self.physics_per_hil * dt - hil_period_us * 1e-6) > 1e-12:
             raise ValueError("the HIL period must be a whole number of physics steps")
         self.hil_step = 0
@@ -64,7 +64,7 @@ class Simulation:
     def place(self, initial: InitialState) -> None:
         """Move the vehicle (time keeps running: the autopilot's clock must never go back)."""
         x, y, z = flip(initial.north, initial.east, initial.down)
-        _, _, psi = flip_euler(0.0, 0.0, initial.yaw)
+        psi = flip_yaw(initial.yaw)
         if initial.airborne and z <= 0.0:
             raise ValueError("an airborne start needs an altitude above the ground (down < 0)")
         rpm = None if initial.rpm is None else [initial.rpm] * 4
@@ -99,6 +99,6 @@ class Simulation:
         roll, pitch, yaw = flip_euler(b.phi, b.theta, b.psi)
         wn, we, wd = self.wind.force(self.t - self._wind_t0)
         return (self.t, n, e, d, vn, ve, vd, roll, pitch, yaw,
-                b.p, -b.q, -b.r, b.u, -b.v, -b.w,
+                *flip(b.p, b.q, b.r), *flip(b.u, b.v, b.w),
                 *q.motors.rpm, *q.motors.command_percent, wn, we, wd,
                 1.0 if self.armed else 0.0, 1.0 if q.on_ground else 0.0)
