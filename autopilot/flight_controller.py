@@ -45,6 +45,7 @@ log = logging.getLogger(__name__)
 M = mavlink
 
 HIL_PERIOD_US = 4000  # nominal; the real step is read from consecutive HIL_SENSOR times
+FORWARD_PER_S = 20  # STATUSTEXTs forwarded between links per wall second
 STALLED_HEARTBEAT_S = 1.0  # wall seconds without a tick before heartbeats go out on wall time
 #: Datagrams read per link between two looks at the simulator: a flood on a link delays the next
 #: control tick by at most this many messages (the kernel drops what does not fit its buffer).
@@ -93,6 +94,7 @@ class FlightController:
         self._started_wall = time.perf_counter()
         self._last_tick_wall = time.perf_counter()
         self._last_wall_heartbeat = 0.0
+        self._forward_window, self._forwarded = 0.0, 0
         self._last_actuators = None
         self._rejected_setpoints = 0
         self._said = set()
@@ -209,6 +211,8 @@ class FlightController:
                     link.endpoint.send(M.MAVLink_timesync_message(self.time_us * 1000, msg.ts1))
             elif kind == "SET_MODE":
                 self.commands.handle_set_mode(msg, link, addr)
+            elif kind == "STATUSTEXT":
+                self._forward(link, msg)
         except SetpointRejected as why:
             self._rejected_setpoints += 1
             self.notify_once(f"setpoint:{why}", M.MAV_SEVERITY_WARNING, f"Setpoint refused: {why}")
@@ -217,6 +221,21 @@ class FlightController:
 
     def _for_us(self, msg) -> bool:
         return self.ids.named_in(msg.target_system, msg.target_component)
+
+    def _forward(self, link: Link, msg) -> None:
+        """A companion's or ground station's STATUSTEXT reaches the other links unchanged (its own system
+        and component), as PX4 forwards between MAVLink instances — so a pilot sees what the guidance
+        says.  At most FORWARD_PER_S a wall second: a flood on one link must not be multiplied."""
+        now = time.perf_counter()
+        if now - self._forward_window >= 1.0:
+            self._forward_window, self._forwarded = now, 0
+        if self._forwarded >= FORWARD_PER_S:
+            return
+        self._forwarded += 1
+        frame = bytes(msg.get_msgbuf())
+        for other in self.links:
+            if other is not link:
+                other.endpoint.write(frame)
 
     # --- HIL ------------------------------------------------------------------------------------
     def _on_hil(self, msg) -> None:
