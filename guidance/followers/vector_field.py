@@ -13,7 +13,8 @@ distance.  With that weighting made of Nelson's atan, and normalised so the spee
     D    = p_d(γ*) − p,   d = ‖D‖,   N̂ = D / d          converging direction: −∇ of the distance to the path
     T̂    = p′_d(γ_T) / ‖p′_d(γ_T)‖,  γ_T : ∫_{γ*}^{γ_T} ‖p′_d‖ dγ = V τ     circulating direction
     G(d) = (2/π) atan(k d),   H(d) = √(1 − G²)         the blend by distance ([60]'s atan, [49]'s weighting)
-    v_f  = V (G N̂ + H T̂)                               ‖v_f‖ = V; G → 1 far away, H → 1 on the path
+    v_f  = V (G N̂ + H T̂) / ‖G N̂ + H T̂‖               ‖v_f‖ = V; G → 1 far away, H → 1 on the path
+                                                        (the norm is 1 when T̂ ⊥ N̂, i.e. with τ = 0)
 
 and the setpoint for the Table 3 cascade:
 
@@ -59,7 +60,7 @@ class VectorField(Follower):
               above=0.0, maximum=10.0),
         Param("field_gain", 6.0, "k: G(d) = (2/π) atan(k d) weighs convergence against circulation", "1/m",
               above=0.0, maximum=1000.0),
-        Param("tangent_lead_s", 0.63, "τ: the circulating tangent is taken V τ of arc ahead (Table 3's velocity-"
+        Param("tangent_lead_s", 0.32, "τ: the circulating tangent is taken V τ of arc ahead (Table 3's velocity-"
               "loop lag)", "s", minimum=0.0, maximum=10.0),
     )
 
@@ -93,8 +94,10 @@ class VectorField(Follower):
         nx, ny, nz = (dx / d, dy / d, dz / d) if d > 1e-12 else (0.0, 0.0, 0.0)
         if t > 1e-12:
             tx, ty, tz = tx / t, ty / t, tz / t
-        v = self.v_path
-        return v * (g * nx + h * tx), v * (g * ny + h * ty), v * (g * nz + h * tz), g
+        fx, fy, fz = g * nx + h * tx, g * ny + h * ty, g * nz + h * tz
+        norm = math.sqrt(fx * fx + fy * fy + fz * fz)  # 1 unless the led tangent leans on N̂
+        scale = self.v_path / norm if norm > 1e-12 else 0.0
+        return scale * fx, scale * fy, scale * fz, g
 
     def update(self, state: VehicleState) -> VelocityAltitudeYaw:
         path = self.path
