@@ -11,7 +11,7 @@ from guidance.api import ParameterError, VehicleState
 from guidance.followers.plos import Plos
 from guidance.paths import Circle, Helix, Line
 
-V, L, K = 0.5, 0.6, 2.0
+V, L, K = 0.5, 0.6, 2.0  # explicit values (not the defaults), so the numbers below stay hand-derived
 PARAMS = {"v_path_mps": V, "lookahead_m": L, "cross_track_gain": K}
 
 

@@ -41,13 +41,29 @@ Output.  The double integrator's first input a_0 is turned into the velocity com
     v_ref = v + a_0 T,       [u_ref, v_ref] = R(−ψ) v_ref,xy     (measured world velocity v, measured ψ)
 
 T = Δt is literally "the velocity the first step reaches".  The Table 3 velocity loop (P + D, no
-integral) answers a velocity error e with the acceleration v̇ = g K_p e / (1 + g K_d) in steady state,
-so with T = (1/g + K_d)/K_p = 0.63 s the cascade produces the planned a_0 and the vehicle behaves like
-the model; that is the default (``velocity_lead_s``).  Altitude from the path, z_ref = z_d(γ*); yaw
+integral) answers a velocity error e = a_0 T with an acceleration proportional to it, so T chooses how
+much of the planned a_0 the cascade really produces; T = 1/(g K_p) makes it a_0 in a turn (below), so
+the vehicle behaves like the model.  Altitude from the path, z_ref = z_d(γ*); yaw
 tangent to the path, ψ_ref = atan2(y′_d, x′_d)(γ*) with |ψ_ref − ψ| ≤ π.
 
-Parameters (one set for every path; ``--follower guidance.followers.mpc:Mpc``): see the module's
-``parameters``; tuning in the report.
+Parameters (one set for every path; ``--follower guidance.followers.mpc:Mpc``), tuned in the in-process
+Table 3 loop (tests/closed_loop's plant and cascade, follower at 50 Hz), then flown over the link
+(report of issue 7):
+* ``v_path_mps`` = 0.5: the survey's V_path (Table 4 file's [common]).
+* ``step_s`` = 0.1 s, ``horizon_s`` = 1.5 s (N = 15): a horizon longer than the closed loop's settling
+  (~1 s) and 30 inputs, which the unconstrained path solves in one small matrix-vector product.
+* ``weight_position`` = 1, ``weight_velocity`` = 0.3, ``weight_acceleration`` = 0.3 (only their ratios
+  matter).  Helix, last-lap mean distance: r_a = 0.05 → 3.0 mm (q_v = 1: 2.3 mm), 0.2 → 3.5 mm,
+  0.3 → 1.4 mm, 1.0 → 34.7 mm (too soft: it trails the moving reference, outside the turn).  Gain margin,
+  checked by giving the cascade 1.56× the planned acceleration (T = 0.5 s): r_a = 0.05 rings into a
+  70 mm limit cycle, r_a = 0.3 stays steady (17 mm).
+* ``velocity_lead_s`` = 0.32 s: T.  In a turn the body-axis velocity is constant and the D term of the
+  velocity loop idle, so the steady answer is v̇ = g K_p e: T = 1/(g K_p) = 0.32 s.  The straight-line
+  value (1/g + K_d)/K_p = 0.63 s over-drives turns (helix: a 160 mm limit cycle); T = Δt = 0.1 s
+  under-drives them.
+* ``speed_max_mps`` = 1.5 (3 V_path), ``accel_max_mps2`` = 1.5 (72 % of g tan 12°, the acceleration the
+  cascade's ±12° tilt limit allows): active only in transients (the take-off hand-over, far starts).
+* ``max_iterations`` = 20 working-set rounds (1–2 are typical).
 """
 
 from __future__ import annotations
@@ -109,7 +125,7 @@ class Mpc(Follower):
         Param("step_s", 0.1, "Δt: the model's step", "s", minimum=0.01, maximum=1.0),
         Param("weight_position", 1.0, "q_p: weight of the position error", "1/m²", above=0.0, maximum=1e6),
         Param("weight_velocity", 0.3, "q_v: weight of the velocity error", "s²/m²", minimum=0.0, maximum=1e6),
-        Param("weight_acceleration", 0.05, "r_a: weight of the acceleration input", "s⁴/m²", above=0.0,
+        Param("weight_acceleration", 0.3, "r_a: weight of the acceleration input", "s⁴/m²", above=0.0,
               maximum=1e6),
         Param("speed_max_mps", 1.5, "v_max: bound on the predicted horizontal speed", "m/s", above=0.0,
               maximum=20.0),

@@ -21,19 +21,22 @@ vanishes, χ = χ_VTP + (k2/k1) e, written with the gain ratio k_e = k2/k1 and b
     z_ref = z_d(γ*),  ψ_ref = atan2(y′_d, x′_d)(γ*)     altitude from the path (Algorithm 3, line 9); yaw
                                                         tangent to the path, as §5 asks, |ψ_ref − ψ| ≤ π
 
-Why L ≈ 0.6 m.  The Table 3 velocity loop has no integral term, so in a steady turn the vehicle's
-velocity lags the command by an angle V τ / R, τ = (1/g + K_d)/K_p = 0.63 s (Table 3's u, v gains).  A
-VTP L ahead on a curve of radius R leads the tangent by L / (2R), which cancels that lag for every
-radius at L = 2 V τ = 0.63 m — the same number Table 4's sweep found for NLGL (0.59 m).  The cross-track
-term then only has to reject what the look-ahead does not cancel (curvature changes, the helix's climb).
+Gains.  Near a straight path χ_VTP ≈ −e/L and atan(k_e e) ≈ k_e e, so the cross-track error decays at
+K = V (1/L + k_e): the pure-pursuit and line-of-sight parts add.  The Table 3 cascade's lag makes
+K ≳ 2.3 /s ring into a limit cycle (L = 0.32 m with k_e = 2 /m, or L = 0.45 m with k_e = 4 /m).  In a
+steady turn the velocity loop (P + D on the body-axis velocities, no integral; the D term idle when the
+body-axis velocity is constant) lags by τ = 1/(g K_p) = 0.32 s, a velocity-direction lag V τ / R; the
+VTP leads the tangent by L / (2R), so the vehicle settles about V (L/(2V) − τ) / (R K) inside the turn
+(outside if negative) — zero at L = 2 V τ = 0.32 m, whose pure pursuit alone is already K = 1.6 /s.  L a little longer than that, with a small
+line-of-sight term, keeps K = 1.5 /s (a gain margin of ~1.6) and a few millimetres of offset.
 
-Parameters (one set for every path; ``python -m tools.cli fly --follower guidance.followers.plos:Plos``):
-* ``v_path_mps`` = 0.5: the survey's V_path (Table 4 file's [common], 40.38 s helix lap).
-* ``lookahead_m`` = 0.6: L, from 2 V τ above; in the in-process Table 3 loop (tests/closed_loop) on the
-  helix, L = 0.4 / 0.6 / 0.8 / 1.0 m gave last-lap mean distances in the report; 0.6 is the best.
-* ``cross_track_gain`` = 2.0 /m: k_e = k2/k1 of [78]; 0 is pure pursuit.  Swept 0, 1, 2, 4, 8 /m on
-  all five paths: above ~4 /m the lemniscate's tips start to ring, below 1 /m the helix's climb leaves
-  a larger offset.
+Parameters (one set for every path; ``--follower guidance.followers.plos:Plos``), tuned in the
+in-process Table 3 loop (tests/closed_loop's plant and cascade, follower at 50 Hz), then flown over the
+link (report of issue 7).  Helix, last-lap mean distance:
+* ``v_path_mps`` = 0.5: the survey's V_path (Table 4 file's [common]).
+* ``lookahead_m`` = 0.4 m, ``cross_track_gain`` = 0.5 /m (K = 1.5 /s): 5.1 mm.  Also tried, (L, k_e) →
+  distance: (0.32, 2) → 124 mm (limit cycle), (0.4, 1) → 4.4 mm (K = 1.75), (0.45, 1) → 7.1 mm,
+  (0.45, 2) → 5.9 mm, (0.45, 4) → 155 mm (limit cycle), (0.5, 2) → 7.7 mm, (0.6, 2) → 12.6 mm.
 """
 
 from __future__ import annotations
@@ -53,9 +56,9 @@ class Plos(Follower):
     parameters = (
         Param("v_path_mps", 0.5, "V_path: speed along the path (the survey's, Table 4 file's [common])", "m/s",
               above=0.0, maximum=10.0),
-        Param("lookahead_m", 0.6, "L: arc length from the closest point to the VTP (≈ 2 V τ of Table 3's "
-              "velocity loop)", "m", above=0.0, maximum=50.0),
-        Param("cross_track_gain", 2.0, "k_e = k2/k1 of PLOS: course correction atan(k_e e) toward the closest "
+        Param("lookahead_m", 0.4, "L: arc length from the closest point to the VTP (a little over 2 V τ, "
+              "τ = 1/(g K_p) of Table 3's velocity loop)", "m", above=0.0, maximum=50.0),
+        Param("cross_track_gain", 0.5, "k_e = k2/k1 of PLOS: course correction atan(k_e e) toward the closest "
               "point", "1/m", minimum=0.0, maximum=100.0),
     )
 

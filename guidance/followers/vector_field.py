@@ -28,15 +28,23 @@ and the setpoint for the Table 3 cascade:
 Near the path G ≈ (2/π) k d, so the cross-track error decays at the rate (2/π) k V.
 
 τ, the tangent's lead.  A field evaluated at the vehicle's own closest point commands the velocity the
-vehicle should have *now*; the Table 3 velocity loop (P + D, no integral) reaches a command with a lag
-τ = (1/g + K_d)/K_p = 0.63 s (Table 3's u, v gains).  Taking the tangent V τ of arc ahead gives
-V T̂(s + Vτ) ≈ V T̂ + V² τ κ n̂: the field's own rate of change along the path, fed forward over that lag.
+vehicle should have *now*; the Table 3 velocity loop (P + D on the body-axis velocities, no integral)
+reaches it with a lag.  In a steady turn the body-axis velocity is constant, the D term is idle, and the
+loop needs a velocity error a / (g K_p) to hold the centripetal acceleration a: a lag of
+τ = 1 / (g K_p) = 0.32 s (K_p = 0.32, Table 3's u, v row).  Taking the tangent V τ of arc ahead gives
+V T̂(s + Vτ) ≈ V T̂ + V² τ κ n̂: the field's rate of change along the path, fed forward over that lag.
 τ = 0 is the plain field.
 
-Parameters (one set for every path; ``--follower guidance.followers.vector_field:VectorField``):
+Parameters (one set for every path; ``--follower guidance.followers.vector_field:VectorField``), tuned
+in the in-process Table 3 loop (tests/closed_loop's plant and cascade, follower at 50 Hz), then flown
+over the link (report of issue 7):
 * ``v_path_mps`` = 0.5: the survey's V_path (Table 4 file's [common]).
-* ``field_gain`` = 6.0 /m: k; cross-track decay (2/π) k V = 1.9 /s.  Swept in the report.
-* ``tangent_lead_s`` = 0.63 s: τ of Table 3's velocity loop.  Swept in the report.
+* ``field_gain`` = 4 /m: k.  Near the path the cross-track error decays at K = (2/π) k V = 1.27 /s.
+  Helix, last-lap mean distance: k = 3 → 1.9 mm, 4 → 1.7 mm, 6 → 1.5 mm, 8 → 80 mm and k = 12 → 128 mm
+  (a limit cycle: the cascade's lag makes K ≳ 2.3 /s unstable).  k = 4 keeps a gain margin of ~1.8.
+* ``tangent_lead_s`` = 0.32 s: τ = 1/(g K_p) above.  Helix with k = 6: τ = 0 → 11.9 mm (the vehicle
+  rides outside the turn), 0.32 → 1.5 mm, 0.63 (= (1/g + K_d)/K_p, the straight-line lag) → 13.0 mm
+  (inside the turn).
 """
 
 from __future__ import annotations
@@ -58,10 +66,10 @@ class VectorField(Follower):
     parameters = (
         Param("v_path_mps", 0.5, "V: the field's speed (the survey's V_path, Table 4 file's [common])", "m/s",
               above=0.0, maximum=10.0),
-        Param("field_gain", 6.0, "k: G(d) = (2/π) atan(k d) weighs convergence against circulation", "1/m",
+        Param("field_gain", 4.0, "k: G(d) = (2/π) atan(k d) weighs convergence against circulation", "1/m",
               above=0.0, maximum=1000.0),
-        Param("tangent_lead_s", 0.32, "τ: the circulating tangent is taken V τ of arc ahead (Table 3's velocity-"
-              "loop lag)", "s", minimum=0.0, maximum=10.0),
+        Param("tangent_lead_s", 0.32, "τ: the circulating tangent is taken V τ of arc ahead (1/(g K_p), Table 3's "
+              "velocity-loop lag in a turn)", "s", minimum=0.0, maximum=10.0),
     )
 
     def __init__(self, path, params=None, airframe=None):
