@@ -59,8 +59,8 @@ Table 3 loop (tests/closed_loop's plant and cascade, follower at 50 Hz), then fl
   70 mm limit cycle, r_a = 0.3 stays steady (17 mm).
 * ``velocity_lead_s`` = 0.32 s: T.  In a turn the body-axis velocity is constant and the D term of the
   velocity loop idle, so the steady answer is v̇ = g K_p e: T = 1/(g K_p) = 0.32 s.  The straight-line
-  value (1/g + K_d)/K_p = 0.63 s over-drives turns (helix: a 160 mm limit cycle); T = Δt = 0.1 s
-  under-drives them.
+  value (1/g + K_d)/K_p = 0.63 s over-drives turns (helix: a 160 mm limit cycle with r_a = 0.05); T = Δt
+  = 0.1 s would deliver a third of a_0 in a turn (not flown).
 * ``speed_max_mps`` = 1.5 (3 V_path), ``accel_max_mps2`` = 1.5 (72 % of g tan 12°, the acceleration the
   cascade's ±12° tilt limit allows): active only in transients (the take-off hand-over, far starts).
 * ``max_iterations`` = 20 working-set rounds (1–2 are typical).
@@ -74,15 +74,20 @@ import time
 import numpy as np
 from scipy.optimize import nnls
 
-from guidance.api import (Follower, FollowerError, FollowerOutput, FollowerStatus, Param, VehicleState, VelocityAltitudeYaw,
-                          unwrap_near)
-
+from guidance.api import (
+    Follower,
+    FollowerError,
+    FollowerOutput,
+    FollowerStatus,
+    Param,
+    VehicleState,
+    VelocityAltitudeYaw,
+    unwrap_near,
+)
 
 #: sides of the polygons that stand for the speed and acceleration circles (inscribed: never above the bound,
 #: at least cos(π/8) = 92 % of it in every direction)
 POLYGON_SIDES = 8
-
-
 #: a bound counts as met within this (m/s, m/s²)
 FEASIBLE_TOL = 1e-9
 
@@ -131,8 +136,8 @@ class Mpc(Follower):
               maximum=20.0),
         Param("accel_max_mps2", 1.5, "a_max: bound on the horizontal acceleration (Table 3's ±12° tilt allows "
               "g tan 12° = 2.09)", "m/s²", above=0.0, maximum=20.0),
-        Param("velocity_lead_s", 0.32, "T: velocity command v + a_0 T (Δt: the first step's velocity; 0.63 s: "
-              "Table 3's velocity-loop lag)", "s", above=0.0, maximum=10.0),
+        Param("velocity_lead_s", 0.32, "T: velocity command v + a_0 T (Δt: the first step's velocity; 1/(g K_p): "
+              "what Table 3's velocity loop turns into a_0 in a turn)", "s", above=0.0, maximum=10.0),
         Param("max_iterations", 20, "limit on the bounded solve's working-set rounds (one NNLS each)", minimum=1,
               maximum=1000),
     )

@@ -26,9 +26,10 @@ K = V (1/L + k_e): the pure-pursuit and line-of-sight parts add.  The Table 3 ca
 K ≳ 2.3 /s ring into a limit cycle (L = 0.32 m with k_e = 2 /m, or L = 0.45 m with k_e = 4 /m).  In a
 steady turn the velocity loop (P + D on the body-axis velocities, no integral; the D term idle when the
 body-axis velocity is constant) lags by τ = 1/(g K_p) = 0.32 s, a velocity-direction lag V τ / R; the
-VTP leads the tangent by L / (2R), so the vehicle settles about V (L/(2V) − τ) / (R K) inside the turn
-(outside if negative) — zero at L = 2 V τ = 0.32 m, whose pure pursuit alone is already K = 1.6 /s.  L a little longer than that, with a small
-line-of-sight term, keeps K = 1.5 /s (a gain margin of ~1.6) and a few millimetres of offset.
+VTP leads the tangent by L / (2R), so the vehicle settles about V (L/(2V) − τ) / (R K) inside the
+turn (outside if negative) — zero at L = 2 V τ = 0.32 m, whose pure pursuit alone is already
+K = 1.6 /s.  L a little longer than that, with a small line-of-sight term, keeps K = 1.5 /s (a gain
+margin of ~1.6) and a few millimetres of offset.
 
 Parameters (one set for every path; ``--follower guidance.followers.plos:Plos``), tuned in the
 in-process Table 3 loop (tests/closed_loop's plant and cascade, follower at 50 Hz), then flown over the
@@ -43,8 +44,7 @@ from __future__ import annotations
 
 import math
 
-from guidance.api import (Follower, FollowerOutput, FollowerStatus, Param, VehicleState, VelocityAltitudeYaw,
-                          unwrap_near)
+from guidance.api import Follower, FollowerOutput, FollowerStatus, Param, VehicleState, VelocityAltitudeYaw, unwrap_near
 
 
 class Plos(Follower):

@@ -51,8 +51,7 @@ from __future__ import annotations
 
 import math
 
-from guidance.api import (Follower, FollowerOutput, FollowerStatus, Param, VehicleState, VelocityAltitudeYaw,
-                          unwrap_near)
+from guidance.api import Follower, FollowerOutput, FollowerStatus, Param, VehicleState, VelocityAltitudeYaw, unwrap_near
 
 TWO_OVER_PI = 2.0 / math.pi
 
