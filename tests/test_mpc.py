@@ -194,6 +194,7 @@ def test_one_helix_lap_over_the_link(run_dir):
 
     m = fly(FlightConfig(follower="guidance.followers.mpc:Mpc", laps=1), run_dir)
     assert m["completed"], m.get("failure")
-    assert m["mean_distance_m"] < 0.05
-    assert m["max_distance_m"] < 0.35
+    # the first lap, from hover at the path start: measured 0.0254 m mean, 0.204 m max, 1.9° (2-lap flight)
+    assert m["mean_distance_m"] < 0.04
+    assert m["max_distance_m"] < 0.3
     assert m["mean_abs_yaw_error_deg"] < 5.0

@@ -130,6 +130,7 @@ def test_one_helix_lap_over_the_link(run_dir):
 
     m = fly(FlightConfig(follower="guidance.followers.plos:Plos", laps=1), run_dir)
     assert m["completed"], m.get("failure")
-    assert m["mean_distance_m"] < 0.06  # measured 0.038 on the first lap (from hover at the path start)
+    # the first lap, from hover at the path start: measured 0.0375 m mean, 0.243 m max, 1.9° (2-lap flight)
+    assert m["mean_distance_m"] < 0.06
     assert m["max_distance_m"] < 0.35
     assert m["mean_abs_yaw_error_deg"] < 5.0
