@@ -64,6 +64,9 @@ Table 3 loop (tests/closed_loop's plant and cascade, follower at 50 Hz), then fl
 * ``speed_max_mps`` = 1.5 (3 V_path), ``accel_max_mps2`` = 1.5 (72 % of g tan 12°, the acceleration the
   cascade's ±12° tilt limit allows): active only in transients (the take-off hand-over, far starts).
 * ``max_iterations`` = 20 working-set rounds (1–2 are typical).
+Over the link (lockstep, ``quadpath fly``), last-lap mean / max distance: helix (2 laps) 1.4 / 1.4 mm,
+circle (2) 2.3 / 2.3 mm, lemniscate (2) 27 / 82 mm, line 19 / 110 mm, waypoints 20 / 69 mm (one lap each
+from hover, the start transient included); solve ≈ 0.1–0.3 ms unconstrained, ≈ 0.5 ms bounded.
 """
 
 from __future__ import annotations

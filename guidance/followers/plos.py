@@ -38,6 +38,9 @@ link (report of issue 7).  Helix, last-lap mean distance:
 * ``lookahead_m`` = 0.4 m, ``cross_track_gain`` = 0.5 /m (K = 1.5 /s): 5.1 mm.  Also tried, (L, k_e) →
   distance: (0.32, 2) → 124 mm (limit cycle), (0.4, 1) → 4.4 mm (K = 1.75), (0.45, 1) → 7.1 mm,
   (0.45, 2) → 5.9 mm, (0.45, 4) → 155 mm (limit cycle), (0.5, 2) → 7.7 mm, (0.6, 2) → 12.6 mm.
+Over the link (lockstep, ``quadpath fly``), last-lap mean / max distance: helix (2 laps) 5.1 / 5.2 mm,
+circle (2) 4.5 / 4.5 mm, lemniscate (2) 9.8 / 55 mm, line 24 / 134 mm, waypoints 21 / 85 mm (one lap each
+from hover, the start transient included).
 """
 
 from __future__ import annotations

@@ -45,6 +45,9 @@ over the link (report of issue 7):
 * ``tangent_lead_s`` = 0.32 s: τ = 1/(g K_p) above.  Helix with k = 6: τ = 0 → 11.9 mm (the vehicle
   rides outside the turn), 0.32 → 1.5 mm, 0.63 (= (1/g + K_d)/K_p, the straight-line lag) → 13.0 mm
   (inside the turn).
+Over the link (lockstep, ``quadpath fly``), last-lap mean / max distance: helix (2 laps) 1.7 / 1.7 mm,
+circle (2) 0.15 / 0.18 mm, lemniscate (2) 13 / 53 mm, line 21 / 130 mm, waypoints 21 / 85 mm (one lap
+each from hover, the start transient included).
 """
 
 from __future__ import annotations
