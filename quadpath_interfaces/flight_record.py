@@ -30,7 +30,7 @@ class PathSpec:
                 "run_out_m": self.run_out_m}
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "PathSpec":
+    def from_dict(cls, d: dict[str, Any]) -> PathSpec:
         if not isinstance(d, dict) or not isinstance(d.get("name"), str):
             raise ValueError(f"not a path specification: {d!r}")
         gamma_end = d.get("gamma_end")
@@ -49,7 +49,7 @@ class ComputeSummary:
     max_us: float | None = None
 
     @classmethod
-    def of(cls, samples_ns: list[int]) -> "ComputeSummary":
+    def of(cls, samples_ns: list[int]) -> ComputeSummary:
         ns = sorted(samples_ns)
         if not ns:
             return cls()
@@ -95,7 +95,7 @@ class FlightRecord:
         return out
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "FlightRecord":
+    def from_dict(cls, d: dict[str, Any]) -> FlightRecord:
         known = {f for f in cls.__dataclass_fields__}
         values = {k: v for k, v in d.items() if k in known}
         values["path_spec"] = PathSpec.from_dict(d["path_spec"])
@@ -106,7 +106,7 @@ class FlightRecord:
         return _json_safe(self.to_dict())
 
     @classmethod
-    def from_json(cls, text: str) -> "FlightRecord":
+    def from_json(cls, text: str) -> FlightRecord:
         return cls.from_dict(json.loads(text))
 
     def write(self, path: str | Path) -> None:
@@ -118,7 +118,7 @@ class FlightRecord:
         tmp.replace(path)
 
     @classmethod
-    def read(cls, path: str | Path) -> "FlightRecord":
+    def read(cls, path: str | Path) -> FlightRecord:
         return cls.from_json(Path(path).read_text())
 
 

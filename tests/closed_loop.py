@@ -7,19 +7,18 @@ the same plant with the same rates (physics 1 kHz, control held for 1/rate s).""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
-from types import SimpleNamespace
-
-from quadpath_interfaces.airframe import Airframe, load_airframe
 from autopilot.cascade import CascadeTarget, Table3Cascade
 from autopilot.estimator import GroundTruthEstimator
 from autopilot.mixer import ThrustTorqueAllocator
 from autopilot.params import ParamStore, flight_params, load_gains
-from sitl.dynamics import Quadrotor
+from quadpath_interfaces.airframe import Airframe, load_airframe
 from quadpath_interfaces.frames import euler_to_quaternion, flip, flip_euler
 from quadpath_interfaces.records import ThrustTorque, VehicleState
+from sitl.dynamics import Quadrotor
 
 
 def vehicle_state(quad: Quadrotor, t: float) -> VehicleState:

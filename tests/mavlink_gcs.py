@@ -16,8 +16,8 @@ from collections import defaultdict
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from tools.launch import Stack  # noqa: E402
 from quadpath_interfaces.mavlink import mavlink as M  # noqa: E402
+from tools.launch import Stack  # noqa: E402
 
 NAN = float("nan")
 INT32_MAX = 2**31 - 1

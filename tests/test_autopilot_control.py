@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
+from autopilot.cascade import CascadeTarget, Horizontal
 from autopilot.mixer import ThrustTorqueAllocator, mix_corrections
 from autopilot.pid import PID
+from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
 from sitl.dynamics import Quadrotor
-from autopilot.cascade import CascadeTarget, Horizontal
 from tests.closed_loop import fly_cascade
 
 AF = load_airframe(DEFAULT_AIRFRAME)

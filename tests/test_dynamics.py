@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
+from quadpath_interfaces.frames import flip, flip_euler
 from sitl.dynamics import Quadrotor
 from sitl.motors import MotorSet
 from sitl.wind import PaperWind
-from quadpath_interfaces.frames import flip, flip_euler
 
 AF = load_airframe(DEFAULT_AIRFRAME)
 G = 9.81

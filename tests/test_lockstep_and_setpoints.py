@@ -5,10 +5,10 @@ from types import SimpleNamespace
 
 import pytest
 
-from quadpath_interfaces.airframe import load_airframe
 from autopilot.lockstep import LockstepClient
 from autopilot.setpoints import SetpointRejected, decode_actuator_target, decode_position_target
 from quadpath_interfaces.actuator_controls import from_controls, to_controls
+from quadpath_interfaces.airframe import load_airframe
 from quadpath_interfaces.mavlink import mavlink as M
 from quadpath_interfaces.records import ThrustTorque
 

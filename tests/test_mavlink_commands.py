@@ -9,11 +9,10 @@ import math
 import pytest
 
 from autopilot.telemetry import CAPABILITIES
-from tests.mavlink_gcs import NAN, realtime_stack
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import mavlink as M
 from quadpath_interfaces.px4 import FlightMode
-
+from tests.mavlink_gcs import NAN, realtime_stack
 
 ACCEPTED, DENIED, UNSUPPORTED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED, M.MAV_RESULT_UNSUPPORTED
 ARM, TAKEOFF, LAND, RTL = (M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND,

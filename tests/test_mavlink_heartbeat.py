@@ -11,11 +11,10 @@ import pytest
 from autopilot.commander import Commander
 from autopilot.params import ParamStore, flight_params, load_gains
 from autopilot.telemetry import base_mode, heartbeat
-from tests.mavlink_gcs import realtime_stack
 from quadpath_interfaces.mavlink import mavlink as M
 from quadpath_interfaces.px4 import FlightMode
 from quadpath_interfaces.records import ThrustTorque
-
+from tests.mavlink_gcs import realtime_stack
 
 CUSTOM, MANUAL, STABILIZE, GUIDED, AUTO, ARMED = 1, 64, 16, 8, 4, 128
 ACCEPTED, DENIED, UNSUPPORTED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED, M.MAV_RESULT_UNSUPPORTED

@@ -10,8 +10,8 @@ import time
 
 import pytest
 
-from tests.mavlink_gcs import NAN, autopilot_log_clean, realtime_stack
 from quadpath_interfaces.mavlink import mavlink as M
+from tests.mavlink_gcs import NAN, autopilot_log_clean, realtime_stack
 
 pytestmark = pytest.mark.integration
 

@@ -9,9 +9,9 @@ import time
 
 import pytest
 
+from quadpath_interfaces.mavlink import mavlink as M
 from tests.mavlink_gcs import SPEED, Gcs
 from tools.launch import Stack, free_port
-from quadpath_interfaces.mavlink import mavlink as M
 
 pytestmark = pytest.mark.integration
 

@@ -9,12 +9,11 @@ import math
 import pytest
 
 from autopilot.mission import MissionItem
-from tests.mavlink_gcs import Gcs, realtime_stack
-from tools.mission_file import MissionPlan, load_mission
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import mavlink as M
 from quadpath_interfaces.px4 import FlightMode
-
+from tests.mavlink_gcs import Gcs, realtime_stack
+from tools.mission_file import MissionPlan, load_mission
 
 SQUARE = MissionPlan(((0.0, 0.0, -3.0), (6.0, 0.0, -3.0), (6.0, 6.0, -4.0), (0.0, 6.0, -3.0)))
 FIELDS = ("seq", "frame", "command", "param1", "param2", "param3", "param4", "x", "y", "z", "mission_type")

@@ -10,9 +10,8 @@ import struct
 import pytest
 
 from autopilot.params import ParamStore, decode_value, encode_value, flight_params, load_gains
-from tests.mavlink_gcs import CHANGE_MODE_FLAG, NAN, Gcs, realtime_stack
 from quadpath_interfaces.mavlink import mavlink as M
-
+from tests.mavlink_gcs import CHANGE_MODE_FLAG, NAN, Gcs, realtime_stack
 
 REAL32, INT32 = M.MAV_PARAM_TYPE_REAL32, M.MAV_PARAM_TYPE_INT32
 REQUIRED = ("QP_ROLL_KP", "QP_PITCH_KD", "QP_YAW_KI", "QP_ALT_KP", "QP_ALT_IMAX", "QP_VEL_KP", "QP_POS_KP",
@@ -89,7 +88,8 @@ def test_list_read_and_set(run_dir):
                     (b"MIS_TAKEOFF_ALT", NAN, REAL32, M.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE))
         for name, value, kind, error in refusals:
             gcs.mav.param_set_send(1, 1, name, value, kind)
-            now = gcs.wait_message("PARAM_VALUE", lambda m, n=name.decode(): m.param_id == n)
+            text = name.decode()
+            now = gcs.wait_message("PARAM_VALUE", lambda m, n=text: m.param_id == n)
             assert now is not None, name
             why = gcs.wait_message("PARAM_ERROR")
             assert why is not None and why.param_id == name.decode() and why.error == error

@@ -14,10 +14,9 @@ import pytest
 
 from autopilot.links import DEFAULT_RATES
 from autopilot.tlog import frames
-from tests.mavlink_gcs import Gcs, realtime_stack
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import mavlink as M
-
+from tests.mavlink_gcs import Gcs, realtime_stack
 
 ACCEPTED = M.MAV_RESULT_ACCEPTED
 SET_INTERVAL, GET_INTERVAL = M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAV_CMD_GET_MESSAGE_INTERVAL

@@ -13,10 +13,10 @@ import pytest
 
 from guidance.path_choice import mission_polyline
 from guidance.paths import path_from_description
-from tools.cli import main
-from tools.mission_file import MissionPlan
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import mavlink as M
+from tools.cli import main
+from tools.mission_file import MissionPlan
 
 #: four waypoints (north, east, down), the first 3 m north of home where the vehicle takes off
 WAYPOINTS = [[3.0, 0.0, -3.0], [8.0, 0.0, -3.0], [8.0, 5.0, -4.0], [3.0, 5.0, -3.0]]

@@ -5,10 +5,10 @@ import math
 import pytest
 
 from quadpath_interfaces.airframe import load_airframe
-from sitl.dynamics import Quadrotor
-from sitl.sensors import ACCEL_BITS, BARO_BITS, GYRO_BITS, MAG_BITS, SensorSuite, isa_pressure_hpa
 from quadpath_interfaces.frames import quaternion_to_euler
 from quadpath_interfaces.geodesy import Home
+from sitl.dynamics import Quadrotor
+from sitl.sensors import ACCEL_BITS, BARO_BITS, GYRO_BITS, MAG_BITS, SensorSuite, isa_pressure_hpa
 
 HOME = Home(47.0, 8.0, 500.0)
 
@@ -50,7 +50,8 @@ def test_gps_and_ground_truth_agree_with_the_home_projection():
     assert (gps.lat, gps.lon, gps.alt) == (round(lat * 1e7), round(lon * 1e7), round(alt * 1000))
     assert gps.fix_type == 3 and gps.satellites_visible >= 6
     assert (truth.lat, truth.lon, truth.alt) == (gps.lat, gps.lon, gps.alt)
-    assert HOME.to_local(gps.lat * 1e-7, gps.lon * 1e-7, gps.alt * 1e-3) == pytest.approx((100.0, -50.0, -20.0), abs=0.02)
+    local = HOME.to_local(gps.lat * 1e-7, gps.lon * 1e-7, gps.alt * 1e-3)
+    assert local == pytest.approx((100.0, -50.0, -20.0), abs=0.02)
     assert (odo.x, odo.y, odo.z) == pytest.approx((100.0, -50.0, -20.0))  # float precision, NED
     assert quaternion_to_euler(*odo.q)[2] == pytest.approx(0.5, abs=1e-6)
     assert messages(1, quad).get("HIL_GPS") is None  # 10 Hz, not every step

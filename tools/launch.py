@@ -26,6 +26,8 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 _handed_out: set[int] = set()
+#: BLAS / OpenMP pools off in the programs: small scipy solves ran ~10× slower with them on 2 busy cores
+SINGLE_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def free_port(kind: int = socket.SOCK_DGRAM) -> int:
@@ -131,6 +133,8 @@ class Stack:
         cmd = [sys.executable, "-m", module, *args, "--log-level", self.log_level]
         log_path = self.run_dir / f"{name}.log"
         env = dict(os.environ, PYTHONUNBUFFERED="1")
+        for var in SINGLE_THREAD_ENV:  # each program is one thread: a BLAS thread pool only fights the others
+            env.setdefault(var, "1")
         with open(log_path, "w") as fh:  # the child keeps its own descriptor
             popen = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                      env=env, start_new_session=True)

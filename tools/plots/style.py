@@ -18,7 +18,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 FOLLOWER_LABELS = {"backstepping": "Backstepping", "feedback-linearisation": "Feedback Linearisation",
-                   "nlgl": "3D-NLGL", "carrot": "3D Carrot-Chasing"}
+                   "nlgl": "3D-NLGL", "carrot": "3D Carrot-Chasing", "plos": "PLOS", "vector-field": "Vector field",
+                   "mpc": "Linear MPC"}
 FOLLOWER_COLOURS = {"backstepping": "tab:red", "feedback-linearisation": "tab:blue", "nlgl": "tab:purple",
                     "carrot": "tab:green"}
 OTHER_COLOURS = ("tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "goldenrod", "teal", "slategrey")
