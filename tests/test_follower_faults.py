@@ -38,6 +38,24 @@ def processes_mentioning(folder: Path) -> list[int]:
     return found
 
 
+def gcs_statustexts(tlog: Path) -> list[str]:
+    """Every STATUSTEXT the GCS link sent (tlog), chunks of one text joined (MAVLink 2 id, chunk_seq)."""
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(tlog))
+    texts, chunks = [], {}
+    try:
+        while (msg := log.recv_match(type="STATUSTEXT")) is not None:
+            text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+            if getattr(msg, "id", 0):
+                chunks.setdefault(msg.id, []).append(text)
+            else:
+                texts.append(text)
+    finally:
+        log.close()
+    return texts + ["".join(parts) for parts in chunks.values()]
+
+
 def check_failed_safely(m: dict, run_dir: Path, why: str) -> None:
     assert m["completed"] is False
     assert m["guidance_exit_code"] == 1
@@ -46,8 +64,8 @@ def check_failed_safely(m: dict, run_dir: Path, why: str) -> None:
     assert m["events_s"].get("follow") is not None  # it was following when it failed
     guidance_log = (run_dir / "guidance.log").read_text()
     assert why in guidance_log
-    # TODO(lead): also assert the GCS saw the STATUSTEXT "Guidance: ..." once the autopilot forwards
-    # STATUSTEXT from the API link to the GCS link (gcs.tlog holds what the GCS link sent).
+    said = gcs_statustexts(run_dir / "gcs.tlog")  # the autopilot forwards the guidance's STATUSTEXT
+    assert any(t.startswith("Guidance: ") and why[:40] in t for t in said), said
     autopilot_log = (run_dir / "autopilot.log").read_text().lower()
     assert "offboard lost" in autopilot_log, autopilot_log[-2000:]
     truth = TruthLog.read(run_dir / "truth.bin")

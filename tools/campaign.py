@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 from guidance.paths import Helix
 from guidance.registry import build_course
+from quadpath_interfaces.airframe import DEFAULT_AIRFRAME
 from quadpath_interfaces.bus import (
     guidance_run_key,
     guidance_status_key,
@@ -81,7 +82,8 @@ class RunResult:
 class CampaignStack:
     """A stack kept up for a whole campaign.  Use as a context manager."""
 
-    def __init__(self, root: Path, airframe: str = "table5", latency_ms: float = 0.0, log_level: str = "WARNING"):
+    def __init__(self, root: Path, airframe: str = DEFAULT_AIRFRAME, latency_ms: float = 0.0,
+                 log_level: str = "WARNING"):
         self.root = Path(root)
         self.airframe = airframe
         self.latency_ms = latency_ms

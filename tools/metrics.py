@@ -19,7 +19,7 @@ import numpy as np
 from guidance.paths import Helix, Path
 from guidance.registry import build_course
 from quadpath_interfaces.flight_record import FlightRecord
-from quadpath_interfaces.frames import wrap_pi
+from quadpath_interfaces.frames import flip, flip_yaw, wrap_pi
 from quadpath_interfaces.truth import TruthLog
 from tools.indicators import control_effort
 
@@ -56,8 +56,8 @@ class Track:
         if t_end is not None:
             keep &= t <= t_end + 1e-9
         self.t = t[keep]
-        self.position = np.stack((truth["north"][keep], -truth["east"][keep], -truth["down"][keep]), axis=1)
-        yaw = -truth["yaw"][keep]  # paper frame
+        self.position = np.stack(flip(truth["north"][keep], truth["east"][keep], truth["down"][keep]), axis=1)
+        yaw = flip_yaw(truth["yaw"][keep])  # paper frame (the frame helpers work on arrays too)
         self.speed = np.linalg.norm(truth.columns("vn", "ve", "vd")[keep], axis=1)
         self.commands = truth.columns("cmd1", "cmd2", "cmd3", "cmd4")[keep]
         n = len(self.t)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from guidance.paths import Helix
-from quadpath_interfaces.frames import flip
+from quadpath_interfaces.frames import flip, flip_yaw
 from tools.campaign import RunSpec, helix_description
 from tools.pool import Job, RunOutcome, StackPool
 
@@ -38,7 +38,7 @@ FAILURE_CHARS = 60  # of a failure's message in a progress line
 def hover_spec(name: str, follower: str, position: tuple[float, float, float], yaw_deg: float,
                duration_s: float, params: dict | None = None, wind: dict | None = None) -> RunSpec:
     """A run from hover at ``position`` (paper frame) with yaw ``yaw_deg`` (paper frame)."""
-    return RunSpec(name=name, follower=follower, position_ned=flip(*position), yaw_deg=-yaw_deg,
+    return RunSpec(name=name, follower=follower, position_ned=flip(*position), yaw_deg=flip_yaw(yaw_deg),
                    duration_s=duration_s, params=dict(params or {}), wind=wind, path=helix_description())
 
 

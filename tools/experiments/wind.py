@@ -8,7 +8,7 @@ import numpy as np
 
 from guidance.followers import follower_params
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
-from quadpath_interfaces.frames import wrap_pi
+from quadpath_interfaces.frames import flip_xy, wrap_pi
 from sitl.wind import PaperWind
 from tools.experiments.base import (
     HELIX,
@@ -61,7 +61,7 @@ def wind_sensitivity(outcome: RunOutcome) -> dict:
     phi = np.arctan2(y, x)
     e_r = np.stack((np.cos(phi), np.sin(phi)), axis=1)
     e_t = np.stack((-np.sin(phi), np.cos(phi)), axis=1)  # the direction of increasing γ
-    force = np.stack((outcome.wind_force_ne[:, 0], -outcome.wind_force_ne[:, 1]), axis=1)  # paper frame
+    force = np.stack(flip_xy(outcome.wind_force_ne[:, 0], outcome.wind_force_ne[:, 1]), axis=1)  # paper frame
     velocity = np.stack((np.gradient(x, t), np.gradient(y, t)), axis=1)
     a_r, a_t = np.sum(force * e_r, axis=1) / mass, np.sum(force * e_t, axis=1) / mass
     settled = (t % WIND_PERIOD_S) >= SETTLED_FRACTION * WIND_PERIOD_S
