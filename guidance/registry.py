@@ -20,8 +20,7 @@ from typing import Any
 
 from guidance.followers.base import Follower
 from guidance.parameters import Param, ParameterError, resolve, schema_of
-from guidance.paths.base import Path
-from guidance.paths.run_out import RunOut
+from guidance.paths.base import Path, RunOut
 from quadpath_interfaces.airframe import Airframe
 from quadpath_interfaces.flight_record import PathSpec
 

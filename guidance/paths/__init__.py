@@ -1,13 +1,12 @@
 """Desired paths p_d(γ) in the paper's world frame, one module each behind ``base.Path``; shared by the
 followers and the metrics.  They are built by name through ``guidance.registry``."""
 
-from guidance.paths.base import ClosestPoint, Path
+from guidance.paths.base import ClosestPoint, Path, RunOut
 from guidance.paths.circle import Circle
 from guidance.paths.helix import Helix
 from guidance.paths.lemniscate import Lemniscate
 from guidance.paths.line import Line
 from guidance.paths.polyline import Polyline
-from guidance.paths.run_out import RunOut
 from guidance.paths.waypoints import Waypoints
 
 
