@@ -37,6 +37,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
+TRUTH_STREAM_EVERY = 25  # HIL steps between truth samples on zenoh during a campaign
 RUN_MARGIN_S = 0.1  # simulated time after a run's end: its record is written, then the pause
 HELIX_LAPS = 3  # path length the campaigns use (runs never fly more than this)
 
@@ -94,7 +95,8 @@ class CampaignStack:
     def __enter__(self) -> Self:
         s = self.stack
         try:
-            s.start_sitl("--spawn", "0,0,0", "--airframe", self.airframe)
+            # the truth log has every step; its zenoh stream, which no campaign reads, only 10 Hz
+            s.start_sitl("--spawn", "0,0,0", "--airframe", self.airframe, "--truth-every", str(TRUTH_STREAM_EVERY))
             s.start_autopilot("--airframe", self.airframe, "--lockstep-wait-client", "60",
                               "--param", f"QP_LINK_LAT_MS={self.latency_ms}", "--gcs-streams", "heartbeat")
             s.start_guidance("--serve", "--airframe", self.airframe)

@@ -183,12 +183,32 @@ class Path(ABC):
             return None
         hi = float(g[i0 + int(outside[0])])
         lo = max(gamma_from, float(g[i0 + int(outside[0]) - 1]) if outside[0] > 0 else gamma_from)
-        for _ in range(40):  # bisection on a bracket one sample wide: ~1e-12 of it
-            mid = 0.5 * (lo + hi)
-            if _dist(p, self.point(mid)) >= radius:
-                hi = mid
+        return self._crossing(p, radius, lo, hi)
+
+    def _crossing(self, p: Vec3, radius: float, lo: float, hi: float) -> float:
+        """The γ in [lo, hi] where ‖p − p_d(γ)‖ = radius, inside at lo, outside at hi: the Illinois
+        variant of regula falsi (superlinear: a handful of curve evaluations where bisection takes 40),
+        always returning a point at or outside the sphere."""
+        f_lo = _dist(p, self.point(lo)) - radius
+        f_hi = _dist(p, self.point(hi)) - radius
+        side = 0
+        for _ in range(60):
+            if hi - lo <= 1e-12 * max(1.0, abs(hi)) or f_hi == 0.0:
+                break
+            mid = hi - f_hi * (hi - lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (lo + hi)
+            if not lo < mid < hi:
+                mid = 0.5 * (lo + hi)
+            f_mid = _dist(p, self.point(mid)) - radius
+            if f_mid >= 0.0:
+                hi, f_hi = mid, f_mid
+                if side == 1:
+                    f_lo *= 0.5  # Illinois: halve the stale end, so the bracket shrinks from both sides
+                side = 1
             else:
-                lo = mid
+                lo, f_lo = mid, f_mid
+                if side == -1:
+                    f_hi *= 0.5
+                side = -1
         return hi
 
     # --- internals --------------------------------------------------------------------------------
@@ -226,6 +246,16 @@ class Path(ABC):
 
 def _dist(a: Vec3, b: Vec3) -> float:
     return math.sqrt((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2)
+
+
+class ArcLengthPath(Path):
+    """A path whose parameter is its arc length (‖p′_d‖ = 1): arc lengths are differences of γ."""
+
+    def arc_length(self, gamma_from: float, gamma_to: float) -> float:
+        return self.clamp(gamma_to) - self.clamp(gamma_from)
+
+    def gamma_after_arc(self, gamma_from: float, length: float) -> float:
+        return self.clamp(gamma_from + length)
 
 
 # --- the course of an open path -------------------------------------------------------------------

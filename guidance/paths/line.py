@@ -7,10 +7,10 @@ import math
 import numpy as np
 
 from guidance.parameters import Param
-from guidance.paths.base import ClosestPoint, Path, Vec3
+from guidance.paths.base import ArcLengthPath, ClosestPoint, Vec3
 
 
-class Line(Path):
+class Line(ArcLengthPath):
     name = "line"
     parameters = (
         Param("start", [0.0, 0.0, 3.0], "[x, y, z] where the line begins (paper frame, z up)", "m", kind="floats"),
@@ -41,11 +41,6 @@ class Line(Path):
     def points(self, gammas: np.ndarray) -> np.ndarray:
         return np.asarray(self.start) + np.outer(np.asarray(gammas, dtype=float), self.unit)
 
-    def arc_length(self, gamma_from: float, gamma_to: float) -> float:
-        return self.clamp(gamma_to) - self.clamp(gamma_from)
-
-    def gamma_after_arc(self, gamma_from: float, length: float) -> float:
-        return self.clamp(gamma_from + length)
 
     def closest(self, p: Vec3, gamma_from: float | None = None, gamma_to: float | None = None) -> ClosestPoint:
         """The projection on the line, clamped to [gamma_from, gamma_to]."""

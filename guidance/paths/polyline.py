@@ -11,10 +11,10 @@ import math
 import numpy as np
 
 from guidance.parameters import Param
-from guidance.paths.base import RUN_OUT_M, ClosestPoint, Path, Vec3
+from guidance.paths.base import RUN_OUT_M, ArcLengthPath, ClosestPoint, Vec3
 
 
-class Polyline(Path):
+class Polyline(ArcLengthPath):
     name = "polyline"
     parameters = (
         Param("waypoints", kind="points", doc="[[x, y, z], ...] in the paper's world frame (z up), at least two"),
@@ -74,11 +74,6 @@ class Polyline(Path):
         i = np.clip(np.searchsorted(self._cum, g, side="right") - 1, 0, len(self._seg_len) - 1)
         return self.waypoints[i] + self._dirs[i] * (g - self._cum[i])[:, None]
 
-    def arc_length(self, gamma_from: float, gamma_to: float) -> float:
-        return self.clamp(gamma_to) - self.clamp(gamma_from)
-
-    def gamma_after_arc(self, gamma_from: float, length: float) -> float:
-        return self.clamp(gamma_from + length)
 
     def closest(self, p: Vec3, gamma_from: float | None = None, gamma_to: float | None = None) -> ClosestPoint:
         """Exact projection on every segment overlapping [gamma_from, gamma_to]; the nearest wins."""

@@ -26,7 +26,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from guidance.parameters import Param
-from guidance.paths.base import Path, Vec3
+from guidance.paths.base import ArcLengthPath, Vec3
 from quadpath_interfaces.frames import flip
 
 #: a pleasant default route, about 22 m, climbing from 3 to 4.5 m
@@ -37,7 +37,7 @@ _GAUSS4 = tuple(zip(*(v.tolist() for v in np.polynomial.legendre.leggauss(4)))) 
 _TABLE_PER_PIECE = 64
 
 
-class Waypoints(Path):
+class Waypoints(ArcLengthPath):
     name = "waypoints"
     parameters = (
         Param("waypoints", [list(w) for w in DEFAULT_WAYPOINTS],
@@ -118,7 +118,7 @@ class Waypoints(Path):
             arc = half * sum(w * self._speed(mid + half * x) for x, w in _GAUSS4)
             step = (s0 + arc - s) / max(self._speed(u), 1e-12)
             u -= step
-            if abs(step) < 1e-13:
+            if abs(step) < 1e-12 * max(1.0, u):  # from the table's guess: two steps, typically
                 break
         u = min(max(u, 0.0), self._u_max)
         self._last_gamma, self._last_u = gamma, u
@@ -139,8 +139,15 @@ class Waypoints(Path):
         return tuple(6.0 * a * dt + 2.0 * b for a, b, _, _ in c)
 
     def _speed(self, u: float) -> float:
-        x, y, z = self._eval(u, 1)
-        return math.sqrt(x * x + y * y + z * z)
+        """‖dp/du‖, written out: the arc-length inversion calls it a dozen times per γ."""
+        knots = self._knots
+        i = min(max(bisect_right(knots, u) - 1, 0), len(self._coef) - 1)
+        dt = u - knots[i]
+        (ax, bx, cx, _), (ay, by, cy, _), (az, bz, cz, _) = self._coef[i]
+        vx = (3.0 * ax * dt + 2.0 * bx) * dt + cx
+        vy = (3.0 * ay * dt + 2.0 * by) * dt + cy
+        vz = (3.0 * az * dt + 2.0 * bz) * dt + cz
+        return math.sqrt(vx * vx + vy * vy + vz * vz)
 
     # --- the curve --------------------------------------------------------------------------------
     def point(self, gamma: float) -> Vec3:
@@ -161,11 +168,6 @@ class Waypoints(Path):
     def points(self, gammas: np.ndarray) -> np.ndarray:
         return self._p(self._u_many(gammas))
 
-    def arc_length(self, gamma_from: float, gamma_to: float) -> float:
-        return self.clamp(gamma_to) - self.clamp(gamma_from)
-
-    def gamma_after_arc(self, gamma_from: float, length: float) -> float:
-        return self.clamp(gamma_from + length)
 
 
 def load_waypoints(value) -> list[list[float]]:
