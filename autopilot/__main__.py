@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import gc
+import json
 import logging
 import signal
 import sys
@@ -72,11 +74,21 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--no-zenoh", action="store_true")
     ap.add_argument("--spin-us", type=float, default=200.0,
                     help="poll this long without sleeping for the next HIL or lockstep message (0: sleep)")
+    ap.add_argument("--summary", type=Path, metavar="FILE",
+                    help="write the run summary (ticks, wall time per activity) here at exit")
     ap.add_argument("--log-level", default="INFO")
     args = ap.parse_args(argv)
     if not 1 <= args.system_id <= 254:
         ap.error("--system-id must be within 1..254")
     return args
+
+
+def write_summary(path: Path, fc: FlightController) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    summary = {"ticks": fc.costs.ticks, "tick_costs": fc.costs.summary(),
+               "links": {ln.name: {"rx": ln.endpoint.rx_messages, "dropped": ln.endpoint.rx_dropped,
+                                   "tx_datagrams": ln.endpoint.tx_messages} for ln in fc.links}}
+    path.write_text(json.dumps(summary, indent=2))
 
 
 def main(argv=None) -> int:
@@ -121,8 +133,11 @@ def main(argv=None) -> int:
     log.info("autopilot: sim 127.0.0.1:%d, links %s", args.sim_port,
              ", ".join(f"{ln.name} {ln.endpoint.local_port}->{ln.endpoint.remote[1]}" for ln in links))
     try:
+        gc.freeze()  # what start-up built lives for the run: keep it out of every collection
         fc.run()
     finally:
+        if args.summary is not None:
+            write_summary(args.summary, fc)
         for link in links:
             link.endpoint.close()
         hil.close()

@@ -38,8 +38,10 @@ from autopilot.snapshot import VehicleSnapshot
 from autopilot.telemetry import OnDemand, Telemetry, heartbeat, odometry_message
 from quadpath_interfaces.airframe import Airframe
 from quadpath_interfaces.bus import autopilot_status_key
+from quadpath_interfaces.codec import messages as F
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, COMP_SIMULATOR, SocketWaiter, UdpEndpoint, mavlink
+from quadpath_interfaces.tick_costs import TickCosts
 
 log = logging.getLogger(__name__)
 M = mavlink
@@ -50,6 +52,10 @@ STALLED_HEARTBEAT_S = 1.0  # wall seconds without a tick before heartbeats go ou
 #: Datagrams read per link between two looks at the simulator: a flood on a link delays the next
 #: control tick by at most this many messages (the kernel drops what does not fit its buffer).
 LINK_DATAGRAMS_PER_PASS = 8
+#: what the loop's wall time is spent on: waiting for the simulator's sensors and for the lockstep
+#: client's answer, reading, the control law, the lockstep sample, the actuator message, telemetry
+#: and everything slow (status, mission protocol, wall-clock heartbeats)
+ACTIVITIES = ("wait_simulator", "wait_guidance", "receive", "control", "sample", "actuators", "telemetry", "status")
 
 
 class FlightController:
@@ -65,6 +71,7 @@ class FlightController:
         self.lockstep_wait_s = lockstep_wait_s
         self.lockstep_timeout_s = lockstep_timeout_s
         self.ground_truth_hz = ground_truth_hz
+        self.costs = TickCosts(ACTIVITIES)  # wall time per activity of the loop, for quadpath bench
         self.waiter = SocketWaiter(spin_s)  # the next HIL or lockstep message: poll before sleeping
         self.estimator = GroundTruthEstimator(airframe.gravity)
         self.estimate = None
@@ -174,9 +181,12 @@ class FlightController:
                 self.notify(M.MAV_SEVERITY_CRITICAL, "Offboard client stopped answering")
                 self.unregister_lockstep_client("no answer")
                 return
-            if self.waiter.wait([sock], remaining):
+            ready = self.waiter.wait([sock], remaining)
+            self.costs.mark("wait_guidance")
+            if ready:
                 for msg, addr in link.endpoint.receive_with_sender():
                     self._route(link, msg, addr)
+                self.costs.mark("receive")
 
     # --- message routing ------------------------------------------------------------------------
     def _route(self, link: Link, msg, addr) -> None:
@@ -260,6 +270,9 @@ class FlightController:
     def tick(self) -> None:
         """One control tick.  Only what the next physics step needs happens before the actuator
         message; telemetry and bookkeeping follow it, while the simulator steps (two cores overlap)."""
+        costs = self.costs
+        if self.last_tick_us is None:
+            costs.restart()  # the run starts at the first tick
         sensor, self.pending_tick = self.pending_tick, None
         t_us = sensor.time_usec
         dt = (t_us - self.last_tick_us) * 1e-6 if self.last_tick_us is not None else HIL_PERIOD_US * 1e-6
@@ -268,8 +281,10 @@ class FlightController:
         self.estimate = self.estimator.update(t)
         due = [(link, link.due(t_us)) for link in self.links]
         client, link = self.lockstep, self._lockstep_link
+        costs.mark("control")
         if client is not None:
             self._send_lockstep_sample(t_us, due)
+            costs.mark("sample")
             self._wait_for_answers(t_us)
             client, link = self.lockstep, self._lockstep_link
             if client is not None:
@@ -282,8 +297,10 @@ class FlightController:
         self.motor_percent = self._motors(demand, dt)
         controls = [m / 100.0 for m in self.motor_percent] + [0.0] * 12
         mode_flags = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if self.commander.armed else 0)
-        self._last_actuators = M.MAVLink_hil_actuator_controls_message(t_us, controls, mode_flags, 1)
+        self._last_actuators = F.MAVLink_hil_actuator_controls_message(t_us, controls, mode_flags, 1)
+        costs.mark("control")
         self.hil.send(self._last_actuators)
+        costs.mark("actuators")
         # --- off the critical path ---
         self.last_tick_us = t_us
         self._last_tick_wall = time.perf_counter()
@@ -292,10 +309,13 @@ class FlightController:
         if status_due or any(ids for _, ids in due):
             view = self.snapshot()  # what this tick's telemetry tells, built once (and only if asked for)
             self._send_telemetry(due, view)
+        costs.mark("telemetry")
         self.battery.update(self.motor_percent, dt)
         if status_due:
             self._next_status_us = t_us + self._status_every_us
             self._publish_status(view)
+        costs.mark("status")
+        costs.tick()
 
     def _send_lockstep_sample(self, t_us: int, due) -> None:
         """The client's sample goes out before the answer is awaited; the rest of the tick's telemetry
@@ -350,10 +370,12 @@ class FlightController:
                                                          M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, interval,
                                                          0, 0, 0, 0, 0))
         socks = [self.hil.sock] + [link.endpoint.sock for link in self.links]
+        costs = self.costs
         by_sock = {link.endpoint.sock: link for link in self.links}
         while not self.stop:
             timeout = 0.0 if self._ready_for_tick() else 0.1
             readable = self.waiter.wait(socks, timeout)
+            costs.mark("wait_simulator")
             for sock in readable:
                 if sock is self.hil.sock:
                     for msg in self.hil.receive():
@@ -362,10 +384,12 @@ class FlightController:
                     link = by_sock[sock]
                     for msg, addr in link.endpoint.receive_with_sender(LINK_DATAGRAMS_PER_PASS):
                         self._route(link, msg, addr)
+            costs.mark("receive")
             if self._ready_for_tick():
                 self.tick()
             self.mission_transfer.poll()
             self._wall_heartbeat()
+            costs.mark("status")
 
     def _wall_heartbeat(self) -> None:
         """While simulated time stands still, heartbeats keep the links alive on wall time."""

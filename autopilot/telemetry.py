@@ -10,6 +10,7 @@ from typing import Protocol
 from autopilot.cascade import Horizontal
 from autopilot.estimator import Estimate
 from autopilot.snapshot import VehicleSnapshot
+from quadpath_interfaces.codec import messages as F
 from quadpath_interfaces.frames import euler_to_quaternion, flip, flip_euler, flip_xy, flip_yaw, flip_z
 from quadpath_interfaces.geodesy import course_over_ground_cdeg
 from quadpath_interfaces.mavlink import mavlink
@@ -67,7 +68,7 @@ def system_status(commander: ModeState) -> int:
 
 
 def heartbeat(commander: ModeState):
-    return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base_mode(commander),
+    return F.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base_mode(commander),
                                        int(commander.mode.value), system_status(commander), MAVLINK_VERSION)
 
 
@@ -122,13 +123,13 @@ class OnDemand:
 def sys_status(v: VehicleSnapshot):
     health = SENSORS | (PREARM if v.prearm_ok else 0) if v.estimate is not None else 0
     b = v.battery
-    return M.MAVLink_sys_status_message(SENSORS, SENSORS, health, int(v.load_percent * 10),
+    return F.MAVLink_sys_status_message(SENSORS, SENSORS, health, int(v.load_percent * 10),
                                         int(b.voltage * 1000), int(b.current * 100), int(b.remaining_percent),
                                         0, 0, 0, 0, 0, 0)
 
 
 def extended_sys_state(v: VehicleSnapshot):
-    return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, int(v.commander.landed_state))
+    return F.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, int(v.commander.landed_state))
 
 
 def attitude(v: VehicleSnapshot):
@@ -137,7 +138,7 @@ def attitude(v: VehicleSnapshot):
         return None
     s = e.state
     roll, pitch, yaw = flip_euler(s.phi, s.theta, s.psi)
-    return M.MAVLink_attitude_message(v.time_ms, roll, pitch, yaw, *flip(s.p, s.q, s.r))
+    return F.MAVLink_attitude_message(v.time_ms, roll, pitch, yaw, *flip(s.p, s.q, s.r))
 
 
 def attitude_quaternion(v: VehicleSnapshot):
@@ -145,7 +146,7 @@ def attitude_quaternion(v: VehicleSnapshot):
     if e is None:
         return None
     s = e.state
-    return M.MAVLink_attitude_quaternion_message(v.time_ms, *e.quaternion, *flip(s.p, s.q, s.r), [0.0] * 4)
+    return F.MAVLink_attitude_quaternion_message(v.time_ms, *e.quaternion, *flip(s.p, s.q, s.r), [0.0] * 4)
 
 
 def local_position(v: VehicleSnapshot):
@@ -153,7 +154,7 @@ def local_position(v: VehicleSnapshot):
     if e is None:
         return None
     s = e.state
-    return M.MAVLink_local_position_ned_message(v.time_ms, *flip(s.x, s.y, s.z), *e.velocity_ned)
+    return F.MAVLink_local_position_ned_message(v.time_ms, *flip(s.x, s.y, s.z), *e.velocity_ned)
 
 
 def global_position(v: VehicleSnapshot):
@@ -164,7 +165,7 @@ def global_position(v: VehicleSnapshot):
     lat, lon, alt = v.home.to_global(*flip(s.x, s.y, s.z))
     vn, ve, vd = e.velocity_ned
     hdg = round(math.degrees(flip_yaw(s.psi)) * 100.0) % 36000
-    return M.MAVLink_global_position_int_message(v.time_ms, round(lat * 1e7), round(lon * 1e7),
+    return F.MAVLink_global_position_int_message(v.time_ms, round(lat * 1e7), round(lon * 1e7),
                                                  round(alt * 1000), round(s.z * 1000),
                                                  round(vn * 100), round(ve * 100),
                                                  round(vd * 100), hdg)
@@ -180,7 +181,7 @@ def odometry_message(time_us: int, e: Estimate | None):
     if e is None:
         return None
     s = e.state
-    return M.MAVLink_odometry_message(time_us, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD,
+    return F.MAVLink_odometry_message(time_us, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD,
                                       *flip(s.x, s.y, s.z), list(e.quaternion), *flip(s.u, s.v, s.w),
                                       *flip(s.p, s.q, s.r), NAN_COVARIANCE, NAN_COVARIANCE, 0,
                                       M.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100)
@@ -193,14 +194,14 @@ def gps_raw(v: VehicleSnapshot):
     s = e.state
     lat, lon, alt = v.home.to_global(*flip(s.x, s.y, s.z))
     vn, ve, _ = e.velocity_ned
-    return M.MAVLink_gps_raw_int_message(v.time_us, M.GPS_FIX_TYPE_3D_FIX, round(lat * 1e7),
+    return F.MAVLink_gps_raw_int_message(v.time_us, M.GPS_FIX_TYPE_3D_FIX, round(lat * 1e7),
                                          round(lon * 1e7), round(alt * 1000), 80, 120,
                                          round(math.hypot(vn, ve) * 100), course_over_ground_cdeg(vn, ve), 12)
 
 
 def home_position(v: VehicleSnapshot):
     home = v.home
-    return M.MAVLink_home_position_message(round(home.lat_deg * 1e7), round(home.lon_deg * 1e7),
+    return F.MAVLink_home_position_message(round(home.lat_deg * 1e7), round(home.lon_deg * 1e7),
                                            round(home.alt_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
                                            0.0, 0.0, 0.0, v.time_us)
 
@@ -208,7 +209,7 @@ def home_position(v: VehicleSnapshot):
 def battery_status(v: VehicleSnapshot):
     b = v.battery
     cells = [int(b.voltage / b.cells * 1000)] * b.cells + [UINT16_MAX] * (10 - b.cells)
-    return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, INT16_MAX,
+    return F.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, INT16_MAX,
                                             cells, int(b.current * 100), int(b.consumed_mah), -1,
                                             int(b.remaining_percent))
 
@@ -222,7 +223,7 @@ def vfr_hud(v: VehicleSnapshot):
     _, _, alt = v.home.to_global(*flip(s.x, s.y, s.z))
     hdg = round(math.degrees(flip_yaw(s.psi))) % 360
     throttle = round(sum(v.motor_percent) / 4.0)
-    return M.MAVLink_vfr_hud_message(0.0, math.hypot(vn, ve), hdg, throttle, alt, flip_z(vd))
+    return F.MAVLink_vfr_hud_message(0.0, math.hypot(vn, ve), hdg, throttle, alt, flip_z(vd))
 
 
 def position_target(v: VehicleSnapshot):
@@ -235,7 +236,7 @@ def position_target(v: VehicleSnapshot):
     else:
         mask, x, y, vx, vy = 2531, 0.0, 0.0, tgt.hx, tgt.hy
     frame = M.MAV_FRAME_BODY_NED if tgt.horizontal == Horizontal.VELOCITY_BODY else M.MAV_FRAME_LOCAL_NED
-    return M.MAVLink_position_target_local_ned_message(v.time_ms, frame, mask, *flip(x, y, tgt.z),
+    return F.MAVLink_position_target_local_ned_message(v.time_ms, frame, mask, *flip(x, y, tgt.z),
                                                        *flip_xy(vx, vy), 0.0, 0.0, 0.0, 0.0,
                                                        flip_yaw(tgt.yaw), 0.0)
 
@@ -245,7 +246,7 @@ def attitude_target(v: VehicleSnapshot):
     if last is None:
         return None
     q = euler_to_quaternion(*flip_euler(last.phi_cmd, last.theta_cmd, last.yaw_ref))
-    return M.MAVLink_attitude_target_message(v.time_ms, 0b111, list(q), 0.0, 0.0, 0.0,
+    return F.MAVLink_attitude_target_message(v.time_ms, 0b111, list(q), 0.0, 0.0, 0.0,
                                              min(max(last.u_z / 100.0, 0.0), 1.0))
 
 
@@ -261,15 +262,15 @@ def mission_current(v: VehicleSnapshot):
     else:
         state = M.MISSION_STATE_PAUSED if mission.current_seq > 0 else M.MISSION_STATE_NOT_STARTED
     seq = min(mission.current_seq, max(total - 1, 0))
-    return M.MAVLink_mission_current_message(seq, total, state, 0)
+    return F.MAVLink_mission_current_message(seq, total, state, 0)
 
 
 def autopilot_version(system_id: int):
     major, minor, patch = VERSION
     sw = (major << 24) | (minor << 16) | (patch << 8) | M.FIRMWARE_VERSION_TYPE_DEV
-    return M.MAVLink_autopilot_version_message(CAPABILITIES, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
+    return F.MAVLink_autopilot_version_message(CAPABILITIES, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
                                                0, 0, system_id, [0] * 18)
 
 
 def system_time(v: VehicleSnapshot):
-    return M.MAVLink_system_time_message(0, v.time_ms)
+    return F.MAVLink_system_time_message(0, v.time_ms)

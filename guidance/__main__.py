@@ -4,6 +4,7 @@ follower over the autopilot's API link."""
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import logging
 import os
@@ -132,18 +133,25 @@ def fly(args, link: OffboardLink, session, cls, given: dict, airframe, stopping:
         log.info("flying %s on the %s, %g laps, follower at %g Hz, %s", args.follower, args.path, args.laps,
                  follower.rate_hz, "lockstep" if args.lockstep else "real time")
         next_status = 0.0
+        costs = link.costs
+        costs.restart()
+        gc.freeze()  # what start-up built lives for the flight: keep it out of every collection
         while not flight.finished and not stopping:
-            state = link.next_sample(args.sample_timeout)
+            state = link.next_sample(args.sample_timeout)  # marks its waiting and reading
             if state.t > args.max_sim_time:
                 flight.fail(state.t, f"simulated time limit {args.max_sim_time} s")
                 break
             answer = flight.step(state)
             if args.answer_delay_ms > 0.0:
                 time.sleep(args.answer_delay_ms * 1e-3)
+            costs.mark("follow")
             link.reply(state, *answer)
+            costs.mark("send")
             if status_pub is not None and state.t >= next_status:
                 next_status = state.t + STATUS_EVERY_S
                 publish_status(status_pub, state.t, flight)
+                costs.mark("status")
+            costs.tick()
         code = 0 if flight.phase == Phase.DONE and flight.failure is None else 1
     except (LinkLost, ValueError, FollowerError) as exc:
         log.error("%s", exc)
@@ -152,7 +160,8 @@ def fly(args, link: OffboardLink, session, cls, given: dict, airframe, stopping:
         if watchdog is not None:
             watchdog.close()
         if flight is not None and args.record:
-            flight_record(flight, args.follower, args.path, flight.follower.rate_hz, args.lockstep).write(args.record)
+            flight_record(flight, args.follower, args.path, flight.follower.rate_hz, args.lockstep,
+                          link.costs.summary()).write(args.record)
     return code
 
 

@@ -392,7 +392,7 @@ class AirborneRun:
 
 
 def flight_record(plan: PathFlight | AirborneRun, follower_ref: str, path_ref: str, rate_hz: float,
-                  lockstep: bool) -> FlightRecord:
+                  lockstep: bool, tick_costs: dict | None = None) -> FlightRecord:
     """The typed flight record of a flight or a campaign run (quadpath_interfaces.flight_record)."""
     f = plan.follower
     gamma = f.gamma
@@ -403,4 +403,4 @@ def flight_record(plan: PathFlight | AirborneRun, follower_ref: str, path_ref: s
         variants=f.variants(), events=dict(plan.log.events), lap_times=list(plan.follow.lap_times),
         samples=plan.log.samples, compute=ComputeSummary.of(plan.follow.compute_ns),
         gamma_final=gamma if isinstance(gamma, (int, float)) and math.isfinite(gamma) else None,
-        follower_output=f.output.value)
+        follower_output=f.output.value, tick_costs=tick_costs or {})

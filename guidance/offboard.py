@@ -16,6 +16,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from quadpath_interfaces.actuator_controls import to_controls
+from quadpath_interfaces.codec import messages as F
 from quadpath_interfaces.frames import quaternion_to_euler
 from quadpath_interfaces.mavlink import (
     CMD_LOCKSTEP_CLIENT,
@@ -27,11 +28,14 @@ from quadpath_interfaces.mavlink import (
 )
 from quadpath_interfaces.px4 import FlightMode, decode_custom_mode
 from quadpath_interfaces.records import PositionYaw, ThrustTorque, VehicleState, VelocityAltitudeYaw
+from quadpath_interfaces.tick_costs import TickCosts
 
 log = logging.getLogger(__name__)
 M = mavlink
 
 #: type masks (a set bit = ignore), compat facts §5
+#: what the guidance's flight loop spends its wall time on, per answered sample
+ACTIVITIES = ("wait", "receive", "follow", "send", "status")
 MASK_VELOCITY_XY_ALTITUDE_YAW = 2531  # vx, vy, z, yaw
 MASK_POSITION_YAW = 2552  # x, y, z, yaw
 
@@ -80,6 +84,7 @@ class OffboardLink:
         self.airframe = airframe
         self.lockstep = False
         self._inbox: deque = deque()
+        self.costs = TickCosts(ACTIVITIES)  # wall time per activity of the flight loop, for quadpath bench
         self._last_heartbeat_t = -math.inf
         self._texts_sent = 0
 
@@ -198,8 +203,11 @@ class OffboardLink:
             remaining = deadline - time.perf_counter()
             if remaining <= 0:
                 return None
-            if select.select([self.endpoint.sock], [], [], remaining)[0]:
+            ready = select.select([self.endpoint.sock], [], [], remaining)[0]
+            self.costs.mark("wait")
+            if ready:
                 self._read()
+                self.costs.mark("receive")
 
     # --- sending --------------------------------------------------------------------------------
     def _heartbeat(self):
@@ -220,16 +228,16 @@ class OffboardLink:
 
     def setpoint_message(self, stamp_us: int, setpoint):
         if isinstance(setpoint, ThrustTorque):
-            return M.MAVLink_set_actuator_control_target_message(stamp_us, 0, *self.target,
+            return F.MAVLink_set_actuator_control_target_message(stamp_us, 0, *self.target,
                                                                  to_controls(setpoint, self.airframe))
         if isinstance(setpoint, VelocityAltitudeYaw):
             vx, vy, z, yaw = setpoint.to_ned()
-            return M.MAVLink_set_position_target_local_ned_message(
+            return F.MAVLink_set_position_target_local_ned_message(
                 stamp_us // 1000, *self.target, M.MAV_FRAME_BODY_NED, MASK_VELOCITY_XY_ALTITUDE_YAW,
                 0.0, 0.0, z, vx, vy, 0.0, 0.0, 0.0, 0.0, yaw, 0.0)
         if isinstance(setpoint, PositionYaw):
             n, e, d, yaw = setpoint.to_ned()
-            return M.MAVLink_set_position_target_local_ned_message(
+            return F.MAVLink_set_position_target_local_ned_message(
                 stamp_us // 1000, *self.target, M.MAV_FRAME_LOCAL_NED, MASK_POSITION_YAW,
                 n, e, d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, yaw, 0.0)
         raise TypeError(f"not a setpoint: {setpoint!r}")

@@ -77,6 +77,7 @@ class FlightRecord:
     compute: ComputeSummary = field(default_factory=ComputeSummary)
     gamma_final: float | None = None
     follower_output: str | None = None  # guidance.api.FollowerOutput value
+    tick_costs: dict[str, Any] = field(default_factory=dict)  # the guidance's wall time by activity (TickCosts)
 
     @property
     def follow_started(self) -> float | None:

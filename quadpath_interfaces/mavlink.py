@@ -16,10 +16,13 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from quadpath_interfaces.codec import Record, decode_frame
+
 os.environ.setdefault("MAVLINK20", "1")  # pymavlink.mavutil, where a program uses it, speaks MAVLink 2 too
 log = logging.getLogger(__name__)
 
 LOOPBACK = "127.0.0.1"
+MAX_DATAGRAM = 1400  # bytes of MAVLink frames per datagram we send (below a typical MTU)
 MAX_DATAGRAMS_PER_READ = 64  # per receive call; a flood must not keep a program's loop from running
 
 #: quadpath's lockstep-client registration (DESIGN §5), in the MAV_CMD_USER range:
@@ -128,16 +131,34 @@ class UdpEndpoint:
         except OSError:
             self.tx_errors += 1
 
-    def send(self, msg) -> None:
-        self.mav.send(msg)
-
-    def send_all(self, msgs, max_datagram: int = 1400) -> None:
-        """Send several messages packed into as few datagrams as fit (PX4 does the same)."""
+    def frame(self, msg) -> bytes:
+        """One message as a frame with this link's next sequence number: a codec record packs itself
+        (the fast path), anything else (or any message on a signing link) goes through pymavlink."""
         mav = self.mav
+        if isinstance(msg, Record):
+            if not mav.signing.sign_outgoing:
+                buf = msg.pack(mav.seq, mav.srcSystem, mav.srcComponent)
+                mav.seq = (mav.seq + 1) % 256
+                return buf
+            msg = msg.to_pymavlink()
+        buf = msg.pack(mav)
+        mav.seq = (mav.seq + 1) % 256
+        return buf
+
+    def send(self, msg) -> None:
+        self.write(self.frame(msg))
+
+    def send_all(self, msgs, max_datagram: int = MAX_DATAGRAM) -> None:
+        """Send several messages packed into as few datagrams as fit (PX4 does the same)."""
+        self.send_frames([self.frame(m) for m in msgs], max_datagram)
+
+    def send_frames(self, frames, max_datagram: int = MAX_DATAGRAM) -> None:
+        """Frames (from ``frame``) in as few datagrams as fit."""
+        if len(frames) == 1:
+            self.write(frames[0])
+            return
         chunk = bytearray()
-        for msg in msgs:
-            buf = msg.pack(mav)
-            mav.seq = (mav.seq + 1) % 256
+        for buf in frames:
             if chunk and len(chunk) + len(buf) > max_datagram:
                 self.write(bytes(chunk))
                 chunk = bytearray()
@@ -185,11 +206,14 @@ class UdpEndpoint:
         datagram leaves unfinished never swallows the start of the next."""
         out = []
         decode = self.mav.decode
+        fast = self.mav.signing.secret_key is None  # a signing link checks every frame in pymavlink
         frames, garbage = split_frames(data)
         self.rx_dropped += garbage
         for frame in frames:
             try:
-                msg = decode(bytearray(frame))
+                msg = decode_frame(frame) if fast else None  # streaming messages: no pymavlink objects
+                if msg is None:
+                    msg = decode(bytearray(frame))
             except Exception:  # noqa: BLE001 - a bad CRC or length (MAVError), or pymavlink failing on odd input
                 self.rx_dropped += 1
                 continue

@@ -94,8 +94,35 @@ class TruthLog:
         return self.data[:, [self._index[n] for n in names]]
 
 
+# --- the zenoh stream ------------------------------------------------------------------------------
+#: ``quadpath/<vehicle>/truth`` payload: STREAM_MAGIC, then one or more consecutive log rows, each
+#: len(COLUMNS) little-endian float64 in COLUMNS order — the log's own row layout.  The simulator
+#: sends a batch about every STREAM_BATCH_S of simulated time (every row it publishes, none dropped),
+#: so the stream costs one put per batch instead of a JSON text per HIL step.
+STREAM_MAGIC = b"QPT1"
+STREAM_BATCH_S = 0.010
+ROW_BYTES = 8 * len(COLUMNS)
+
+
+def encode_truth_batch(rows: array) -> bytes:
+    """A stream payload from rows already flattened into an ``array('d')``."""
+    return STREAM_MAGIC + rows.tobytes()
+
+
+def decode_truth_batch(payload: bytes) -> np.ndarray:
+    """The rows of one stream payload, shape (n, len(COLUMNS)); ValueError if it is not one."""
+    if not payload.startswith(STREAM_MAGIC) or (len(payload) - len(STREAM_MAGIC)) % ROW_BYTES:
+        raise ValueError("not a quadpath truth batch")
+    return np.frombuffer(payload, dtype="<f8", offset=len(STREAM_MAGIC)).reshape(-1, len(COLUMNS))
+
+
+def truth_samples(payload: bytes) -> list[dict[str, Any]]:
+    """The stream payload as readable samples (``truth_sample`` per row), oldest first."""
+    return [truth_sample(row) for row in decode_truth_batch(payload).tolist()]
+
+
 def truth_sample(row) -> dict[str, Any]:
-    """The zenoh ``quadpath/<vehicle>/truth`` payload for one log row (JSON-friendly)."""
+    """One log row as a readable sample (JSON-friendly): the zenoh stream's rows, for people."""
     r = list(row)
     return {
         "t": r[0],

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import math
 import signal
@@ -109,6 +110,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     try:
+        gc.freeze()  # what start-up built lives for the run: keep it out of every collection
         server.run()
     finally:
         endpoint.close()

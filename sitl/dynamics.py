@@ -164,21 +164,23 @@ class Quadrotor:
         """What an accelerometer measures, paper body frame: (non-gravitational force) / m.
 
         On the ground the contact force balances gravity, so it reads −g in body axes."""
+        return self.outputs()[0]
+
+    def outputs(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """(specific force in body axes, velocity in world axes), paper frames, from one evaluation
+        of the derivatives: the sensors and the truth log need both every HIL step."""
         b = self.body
-        s = b.as_tuple()
-        if self.on_ground:
-            g = self.airframe.gravity
-            return (-g * math.sin(b.theta), g * math.cos(b.theta) * math.sin(b.phi),
-                    g * math.cos(b.theta) * math.cos(b.phi))
-        du, dv, dw = self.derivatives(s, self.wrench(self.motors.rpm))[:3]
+        d = self.derivatives(b.as_tuple(), self.wrench(self.motors.rpm))
         g = self.airframe.gravity
         st, ct = math.sin(b.theta), math.cos(b.theta)
         sf, cf = math.sin(b.phi), math.cos(b.phi)
+        if self.on_ground:
+            return (-g * st, g * ct * sf, g * ct * cf), d[3:6]
         # a_body = v̇ + ω × v ; specific force = a_body − g^B, g^B = (g sθ, −g cθ sφ, −g cθ cφ)
-        ax = du + (b.q * b.w - b.r * b.v)
-        ay = dv + (b.r * b.u - b.p * b.w)
-        az = dw + (b.p * b.v - b.q * b.u)
-        return ax - g * st, ay + g * ct * sf, az + g * ct * cf
+        ax = d[0] + (b.q * b.w - b.r * b.v)
+        ay = d[1] + (b.r * b.u - b.p * b.w)
+        az = d[2] + (b.p * b.v - b.q * b.u)
+        return (ax - g * st, ay + g * ct * sf, az + g * ct * cf), d[3:6]
 
     def world_velocity(self) -> tuple[float, float, float]:
         b = self.body

@@ -12,16 +12,19 @@ import json
 import logging
 import select
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from quadpath_interfaces.mavlink import SocketWaiter, UdpEndpoint, mavlink
+from quadpath_interfaces.tick_costs import TickCosts
 from sitl.sensors import SensorSuite
 from sitl.simulation import Simulation
 
 log = logging.getLogger(__name__)
 
 ARMED_FLAG = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+#: what one HIL step's wall time is spent on (``quadpath bench`` prints them per tick)
+ACTIVITIES = ("physics", "sensors", "encode", "send", "wait", "receive", "truth", "control_plane")
 
 
 @dataclass
@@ -37,18 +40,20 @@ class PacingStats:
     started_wall: float | None = None
     steps: int = 0
     resends: int = 0
-    physics_wall_s: float = 0.0
+    costs: TickCosts = field(default_factory=lambda: TickCosts(ACTIVITIES))
 
     def summary(self, sim: Simulation) -> dict:
         wall = (time.perf_counter() - self.started_wall) if self.started_wall else 0.0
+        costs = self.costs.summary()
+        physics = costs["us_per_tick"]["physics"]
         return {
             "sim_time_s": sim.t,
             "wall_time_s": wall,
             "realtime_factor": sim.t / wall if wall > 0 else None,
             "hil_steps": self.steps,
             "sensor_resends": self.resends,
-            "physics_us_per_step": (self.physics_wall_s / (self.steps * sim.physics_per_hil) * 1e6
-                                    if self.steps else None),
+            "physics_us_per_step": physics / sim.physics_per_hil if physics is not None else None,
+            "tick_costs": costs,
         }
 
 
@@ -95,58 +100,73 @@ class HilServer:
                     self._service(timeout=delay)
             if self.paused:
                 continue
-            self._exchange()
+            obs = self._exchange()
             if self.finished:
                 break
-            self.recorder.record(self.sim.truth_row())
-            t0 = time.perf_counter()
+            costs = self.stats.costs
+            self.recorder.record(self.sim.truth_row(obs))
+            costs.mark("truth")
             self.sim.advance()
-            self.stats.physics_wall_s += time.perf_counter() - t0
+            costs.mark("physics")
+            costs.tick()
             self.stats.steps += 1
             self._check_limits()
         self.finish()
 
-    def _exchange(self) -> None:
-        """Send this step's sensors and wait for the matching actuator message."""
-        sim = self.sim
-        msgs = self.sensors.messages(sim.hil_step, sim.t_us, sim.quad, self.ground_truth_every)
-        self.link.send_all(msgs)
+    def _exchange(self):
+        """Send this step's sensors and wait for the matching actuator message; return the step's
+        observation (for the truth log)."""
+        sim, costs, link = self.sim, self.stats.costs, self.link
+        obs = sim.observe()
+        msgs = self.sensors.messages(sim.hil_step, obs, self.ground_truth_every)
+        costs.mark("sensors")
+        frames = [link.frame(m) for m in msgs]
+        costs.mark("encode")
+        link.send_frames(frames)
+        costs.mark("send")
         sent = time.perf_counter()
-        self.recorder.publish_pending()  # while the autopilot computes
+        self.recorder.publish_pending(sim.t)  # while the autopilot computes
+        costs.mark("truth")
         warned = False
         while not self.finished:
             reply = self._service(timeout=self.reply_timeout, want_actuators_for=sim.t_us)
             if reply is not None:
                 if self.stats.started_wall is None:
                     self.stats.started_wall = time.perf_counter()
+                    costs.restart()  # the run starts at the autopilot's first answer
                 armed = bool(reply.mode & ARMED_FLAG)
                 sim.apply_actuators(reply.controls, armed)
                 self._track_arming(armed)
-                return
+                return obs
             if time.perf_counter() - sent >= self.reply_timeout:
                 if not warned:
                     log.warning("no HIL_ACTUATOR_CONTROLS for t=%.3f s: autopilot not answering", sim.t)
                     warned = True
                 self.stats.resends += 1
-                self.link.send_all(msgs)  # the autopilot may have restarted or dropped a datagram
+                link.send_frames(frames)  # the autopilot may have restarted or dropped a datagram
                 sent = time.perf_counter()
 
     def _service(self, timeout: float, want_actuators_for: int | None = None):
         """Read the link and the control plane for at most ``timeout`` s; return a matching reply."""
         deadline = time.perf_counter() + timeout
+        costs = self.stats.costs
         while True:
             if self.control is not None:
                 self.control.poll(self)
+                costs.mark("control_plane")
             slice_s = max(0.0, min(deadline - time.perf_counter(), 0.05))
             if want_actuators_for is not None:
                 readable = self.reply_waiter.wait([self.link.sock], slice_s)
             else:
                 readable = select.select([self.link.sock], [], [], slice_s)[0]
+            costs.mark("wait")
             if readable:
                 for msg in self.link.receive():
                     got = self._handle(msg, want_actuators_for)
                     if got is not None:
+                        costs.mark("receive")
                         return got
+                costs.mark("receive")
             if time.perf_counter() >= deadline or self.finished:
                 return None
 

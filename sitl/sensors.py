@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import math
 
-from quadpath_interfaces.frames import euler_to_quaternion, flip, flip_euler, rotation_matrix
+from quadpath_interfaces.codec import messages as F
+from quadpath_interfaces.frames import euler_to_quaternion, rotation_matrix
 from quadpath_interfaces.geodesy import Home, course_over_ground_cdeg
 from quadpath_interfaces.mavlink import mavlink
 
@@ -44,28 +45,25 @@ class SensorSuite:
         self.gps_every = max(round(hil_rate_hz / gps_rate_hz), 1)
         self.earth_field = earth_field_gauss  # NED, gauss
 
-    def messages(self, step: int, t_us: int, quad, gt_every: int) -> list:
-        """The HIL messages for this step, HIL_SENSOR last (its arrival is the autopilot's tick)."""
-        b = quad.body
-        pos_ned = flip(b.x, b.y, b.z)
-        vel_frd = flip(b.u, b.v, b.w)
-        rates_frd = flip(b.p, b.q, b.r)
-        roll, pitch, yaw = flip_euler(b.phi, b.theta, b.psi)
+    def messages(self, step: int, obs, gt_every: int) -> list:
+        """The HIL messages for this step (``obs``: sitl.simulation.Observation), HIL_SENSOR last (its
+        arrival is the autopilot's tick).  HIL_STATE_QUATERNION every ``gt_every`` steps (0: never)."""
+        t_us, pos_ned, vel_ned = obs.t_us, obs.position_ned, obs.velocity_ned
+        vel_frd, rates_frd, acc_frd = obs.velocity_frd, obs.rates_frd, obs.specific_force_frd
+        roll, pitch, yaw = obs.euler_ned
         qw, qx, qy, qz = euler_to_quaternion(roll, pitch, yaw)
-        acc_frd = flip(*quad.specific_force())
-        vel_ned = flip(*quad.world_velocity())
-        out = [mavlink.MAVLink_odometry_message(
+        out = [F.MAVLink_odometry_message(
             t_us, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD, *pos_ned, [qw, qx, qy, qz],
             *vel_frd, *rates_frd, NAN_COVARIANCE, NAN_COVARIANCE, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)]
         lat, lon, alt = self.home.to_global(*pos_ned)
         if gt_every and step % gt_every == 0:
-            out.append(mavlink.MAVLink_hil_state_quaternion_message(
+            out.append(F.MAVLink_hil_state_quaternion_message(
                 t_us, [qw, qx, qy, qz], *rates_frd, round(lat * 1e7), round(lon * 1e7),
                 round(alt * 1000.0), *(round(v * 100.0) for v in vel_ned), 0, 0,
                 *(round(a / 9.80665 * 1000.0) for a in acc_frd)))
         if step % self.gps_every == 0:
             ground = math.hypot(vel_ned[0], vel_ned[1])
-            out.append(mavlink.MAVLink_hil_gps_message(
+            out.append(F.MAVLink_hil_gps_message(
                 t_us, 3, round(lat * 1e7), round(lon * 1e7), round(alt * 1000.0), 30, 40,
                 round(ground * 100.0), *(round(v * 100.0) for v in vel_ned),
                 course_over_ground_cdeg(vel_ned[0], vel_ned[1]), 12, 0, 0))
@@ -80,7 +78,7 @@ class SensorSuite:
             pressure = isa_pressure_hpa(alt)
             pressure_alt = alt
             temperature = isa_temperature_c(alt)
-        out.append(mavlink.MAVLink_hil_sensor_message(
+        out.append(F.MAVLink_hil_sensor_message(
             t_us, *acc_frd, *rates_frd, *mag, pressure, 0.0, pressure_alt, temperature, fields, 0))
         return out
 

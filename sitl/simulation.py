@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from quadpath_interfaces.airframe import Airframe
 from quadpath_interfaces.frames import flip, flip_euler, flip_yaw
@@ -37,6 +38,28 @@ class InitialState:
             raise ValueError("rpm must be within 0..20000")
         return cls(float(pos[0]), float(pos[1]), float(pos[2]), yaw, bool(d.get("airborne", False)),
                    None if rpm is None else float(rpm))
+
+
+class Observation(NamedTuple):
+    """The vehicle at one HIL step in MAVLink frames (NED world, FRD body), computed once for the
+    sensors and the truth log."""
+
+    t_us: int
+    position_ned: tuple[float, float, float]
+    velocity_ned: tuple[float, float, float]
+    velocity_frd: tuple[float, float, float]
+    rates_frd: tuple[float, float, float]
+    euler_ned: tuple[float, float, float]  # roll, pitch, yaw (rad)
+    specific_force_frd: tuple[float, float, float]  # what the accelerometer reads, m/s²
+    motor_rpm: tuple[float, ...]
+    on_ground: bool
+
+    @classmethod
+    def of(cls, t_us: int, quad: Quadrotor) -> Observation:
+        b = quad.body
+        force, velocity = quad.outputs()
+        return cls(t_us, flip(b.x, b.y, b.z), flip(*velocity), flip(b.u, b.v, b.w), flip(b.p, b.q, b.r),
+                   flip_euler(b.phi, b.theta, b.psi), flip(*force), tuple(quad.motors.rpm), quad.on_ground)
 
 
 class Simulation:
@@ -90,15 +113,14 @@ class Simulation:
             step()
         self.hil_step += 1
 
-    def truth_row(self) -> tuple[float, ...]:
-        """One row of quadpath_interfaces.truth.COLUMNS for the current state and the commands now held."""
-        q = self.quad
-        b = q.body
-        n, e, d = flip(b.x, b.y, b.z)
-        vn, ve, vd = flip(*q.world_velocity())
-        roll, pitch, yaw = flip_euler(b.phi, b.theta, b.psi)
+    def observe(self) -> Observation:
+        return Observation.of(self.t_us, self.quad)
+
+    def truth_row(self, obs: Observation | None = None) -> tuple[float, ...]:
+        """One row of quadpath_interfaces.truth.COLUMNS for the current state (``obs``, this step's
+        observation, if already made) and the commands now held."""
+        o = obs if obs is not None else self.observe()
         wn, we, wd = self.wind.force(self.t - self._wind_t0)
-        return (self.t, n, e, d, vn, ve, vd, roll, pitch, yaw,
-                *flip(b.p, b.q, b.r), *flip(b.u, b.v, b.w),
-                *q.motors.rpm, *q.motors.command_percent, wn, we, wd,
-                1.0 if self.armed else 0.0, 1.0 if q.on_ground else 0.0)
+        return (self.t, *o.position_ned, *o.velocity_ned, *o.euler_ned, *o.rates_frd, *o.velocity_frd,
+                *o.motor_rpm, *self.quad.motors.command_percent, wn, we, wd,
+                1.0 if self.armed else 0.0, 1.0 if o.on_ground else 0.0)

@@ -2,18 +2,19 @@
 
 from __future__ import annotations
 
-import json
 import logging
+from array import array
 from pathlib import Path
 
 from quadpath_interfaces.bus import truth_key
-from quadpath_interfaces.truth import TruthLogWriter, truth_sample
+from quadpath_interfaces.truth import STREAM_BATCH_S, TruthLogWriter, encode_truth_batch
 
 log = logging.getLogger(__name__)
 
 
 class TruthRecorder:
-    """Writes each row to the current log (if any) and publishes it on ``quadpath/<vehicle>/truth``.
+    """Writes each row to the current log (if any) and publishes it on ``quadpath/<vehicle>/truth``,
+    in binary batches of about STREAM_BATCH_S of simulated time (quadpath_interfaces.truth).
 
     ``publish_every`` thins the zenoh stream (1 = every HIL step); the log always has every step."""
 
@@ -25,10 +26,11 @@ class TruthRecorder:
         self.publish_every = max(int(publish_every), 1)
         self.rows = 0
         self._count = 0
-        self._pending = None
+        self._batch = array("d")
+        self._batch_until = None  # simulated time at which the batch is sent
 
     def record(self, row) -> None:
-        """Log the row now; publish it on zenoh at the next ``publish_pending`` (off the critical path)."""
+        """Log the row now; queue it for the stream, sent by ``publish_pending`` (off the critical path)."""
         if self.writer is not None:
             self.writer.append(row)
         self.rows += 1
@@ -36,13 +38,18 @@ class TruthRecorder:
             self._count += 1
             if self._count >= self.publish_every:
                 self._count = 0
-                self._pending = row
+                self._batch.extend(row)
+                if self._batch_until is None:
+                    self._batch_until = row[0] + STREAM_BATCH_S - 1e-9
 
-    def publish_pending(self) -> None:
-        """Called while the simulator waits for the autopilot: the stream costs no lockstep time."""
-        if self._pending is not None:
-            self.publisher.put(json.dumps(truth_sample(self._pending)))
-            self._pending = None
+    def publish_pending(self, now_s: float | None = None) -> None:
+        """Called while the simulator waits for the autopilot: the stream costs no lockstep time.
+        Sends the batch once it spans STREAM_BATCH_S (or now, without ``now_s``)."""
+        if not self._batch or (now_s is not None and now_s < self._batch_until):
+            return
+        self.publisher.put(encode_truth_batch(self._batch))
+        self._batch = array("d")
+        self._batch_until = None
 
     def rotate(self, log_path: Path | None, header_update: dict | None = None) -> None:
         """Close the current log and start another (a campaign's next run)."""

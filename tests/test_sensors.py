@@ -9,12 +9,13 @@ from quadpath_interfaces.frames import quaternion_to_euler
 from quadpath_interfaces.geodesy import Home
 from sitl.dynamics import Quadrotor
 from sitl.sensors import ACCEL_BITS, BARO_BITS, GYRO_BITS, MAG_BITS, SensorSuite, isa_pressure_hpa
+from sitl.simulation import Observation
 
 HOME = Home(47.0, 8.0, 500.0)
 
 
 def messages(step, quad, gt_every=1):
-    return {m.get_type(): m for m in SensorSuite(HOME).messages(step, step * 4000, quad, gt_every)}
+    return {m.get_type(): m for m in SensorSuite(HOME).messages(step, Observation.of(step * 4000, quad), gt_every)}
 
 
 def hovering_at(north, east, up, yaw=0.0):
@@ -25,7 +26,7 @@ def hovering_at(north, east, up, yaw=0.0):
 
 def test_hil_sensor_is_sent_last_with_its_field_bits():
     quad = hovering_at(3.0, 4.0, 10.0)
-    sent = SensorSuite(HOME).messages(0, 0, quad, 1)
+    sent = SensorSuite(HOME).messages(0, Observation.of(0, quad), 1)
     assert sent[-1].get_type() == "HIL_SENSOR"  # its arrival is the autopilot's tick
     full = messages(0, quad)["HIL_SENSOR"].fields_updated
     assert full == ACCEL_BITS | GYRO_BITS | MAG_BITS | BARO_BITS  # 0x1FF | 0x1A00

@@ -1,10 +1,12 @@
 """``quadpath bench``: performance figures, measured side by side in one run.
 
-* physics: µs per 1 ms RK4 step of the vehicle model (in process, plain float math), and the same
-  step written with small numpy arrays, for the ratio that justifies the plain-float hot loop;
-* the lockstep real-time factor of a full one-lap helix flight per follower (all three processes);
-* the cost of the GCS telemetry streams: one NLGL lap with PX4's default GCS streams and with
-  HEARTBEAT only.
+* in interleaved rounds, the real-time factor of the physics alone (the simulator's HIL step, in
+  process) and of a one-lap lockstep helix flight per follower (all three processes), and their
+  ratio: how close the chain comes to the speed of its own physics;
+* where each process spends its wall time per HIL tick, from the counters every program keeps
+  (quadpath_interfaces.tick_costs);
+* with ``--extras``: µs per 1 ms RK4 step in plain floats against the same step on small numpy
+  arrays, and one NLGL lap with HEARTBEAT-only GCS streams and with sleep-only waits.
 
 And Table 6's computational effort for the experiments: a follower replayed on a measured lap's
 states (``Replay``) against the dynamics step (``computational_effort``).
@@ -28,6 +30,8 @@ from quadpath_interfaces.flight_record import PathSpec
 from quadpath_interfaces.records import VehicleState
 from quadpath_interfaces.truth import TruthLog
 from sitl.dynamics import Quadrotor
+from sitl.simulation import InitialState, Simulation
+from sitl.wind import make_wind
 from tools.flight import FlightConfig, fly
 
 if TYPE_CHECKING:
@@ -84,39 +88,140 @@ def numpy_physics_us_per_step(steps: int = 5000) -> float:
     return (time.perf_counter() - t0) / steps * 1e6
 
 
+def physics_alone_rtf(wall_s: float = 1.5) -> float:
+    """Real-time factor of the simulator's physics alone: HIL steps (wind + four 1 ms RK4 steps) of a
+    hovering vehicle, nothing else, for about ``wall_s`` of wall time."""
+    af = load_airframe()
+    sim = Simulation(af, make_wind("none", 0))
+    sim.place(InitialState(down=-3.0, airborne=True))
+    sim.apply_actuators([af.hover_percent / 100.0] * 4, True)
+    steps, t0 = 0, time.perf_counter()
+    while (elapsed := time.perf_counter() - t0) < wall_s:
+        for _ in range(50):
+            sim.advance()
+        steps += 50
+    return steps * sim.hil_period_us * 1e-6 / elapsed
+
+
+#: the per-tick breakdown: (process, file in the run folder, where its counters are)
+PROCESSES = (("sitl", "sitl.json", ("tick_costs",)), ("autopilot", "autopilot.json", ("tick_costs",)),
+             ("guidance", "guidance.json", ("tick_costs",)))
+
+
+def tick_breakdown(run_dir: Path) -> dict:
+    """µs per HIL tick for every activity of every process of one flight (their own counters)."""
+    sitl = json.loads((run_dir / "sitl.json").read_text())
+    ticks = sitl["tick_costs"]["ticks"]
+    out = {}
+    for name, filename, keys in PROCESSES:
+        try:
+            doc = json.loads((run_dir / filename).read_text())
+        except (OSError, ValueError):
+            continue
+        for k in keys:
+            doc = doc.get(k) or {}
+        totals = doc.get("total_s") or {}
+        out[name] = {a: v / ticks * 1e6 for a, v in totals.items()} if ticks else {}
+    return out
+
+
 def run_bench(args) -> int:
+    """Interleaved rounds: physics alone, then a one-lap lockstep flight per follower; the ratio of
+    each flight's real-time factor to the physics-alone factor of its own round."""
     out_dir = Path(args.out)
-    results: dict = {"physics_us_per_step": physics_us_per_step(),
-                     "physics_numpy_us_per_step": numpy_physics_us_per_step()}
-    results["physics_numpy_ratio"] = results["physics_numpy_us_per_step"] / results["physics_us_per_step"]
-    print(f"physics: {results['physics_us_per_step']:.1f} µs per 1 ms step "
-          f"(numpy arrays: {results['physics_numpy_us_per_step']:.1f} µs, ×{results['physics_numpy_ratio']:.0f})")
-    flights = {}
-    print(f"{'follower':>24} {'sim s':>7} {'wall s':>7} {'× real time':>12} {'compute µs':>11}")
-    for follower in args.followers:
-        m = fly(FlightConfig(follower=follower, laps=1), out_dir / follower)
-        flights[follower] = {k: m.get(k) for k in ("completed", "sim_time_s", "wall_time_s", "realtime_factor",
-                                                    "compute_us_mean", "follower_rate_hz")}
-        print(f"{follower:>24} {m.get('sim_time_s', 0):7.1f} {m.get('wall_time_s', 0):7.1f} "
-              f"{m.get('realtime_factor') or 0:12.1f} {m.get('compute_us_mean') or 0:11.1f}", flush=True)
-    results["lockstep_one_lap"] = flights
-    if "nlgl" in flights and flights["nlgl"]["compute_us_mean"]:
-        base = flights["nlgl"]["compute_us_mean"]
-        results["computational_effort_vs_nlgl"] = {f: (v["compute_us_mean"] or 0) / base for f, v in flights.items()}
-    quiet = fly(FlightConfig(follower="nlgl", laps=1, gcs_streams=False), out_dir / "nlgl-quiet-gcs")
-    results["gcs_streams"] = {"default_rtf": flights.get("nlgl", {}).get("realtime_factor"),
-                              "heartbeat_only_rtf": quiet.get("realtime_factor")}
-    print(f"GCS streams: default {results['gcs_streams']['default_rtf'] or 0:.1f}×, "
-          f"HEARTBEAT only {quiet.get('realtime_factor') or 0:.1f}× real time")
-    sleepy = fly(FlightConfig(follower="nlgl", laps=1, spin_us=0.0), out_dir / "nlgl-no-spin")
-    results["spin_wait"] = {"spin_200us_rtf": flights.get("nlgl", {}).get("realtime_factor"),
-                            "sleep_only_rtf": sleepy.get("realtime_factor")}
-    print(f"lockstep waits: poll 200 µs first {results['spin_wait']['spin_200us_rtf'] or 0:.1f}×, "
-          f"always sleep {sleepy.get('realtime_factor') or 0:.1f}× real time")
+    rounds: list[dict] = []
+    failed = []
+    for r in range(args.rounds):
+        row = {"physics_rtf": physics_alone_rtf(), "flights": {}}
+        for follower in args.followers:
+            run_dir = out_dir / f"round{r}" / follower
+            m = fly(FlightConfig(follower=follower, laps=1), run_dir)
+            if not m.get("completed"):
+                failed.append(follower)
+            row["flights"][follower] = {"rtf": m.get("realtime_factor"), "sim_time_s": m.get("sim_time_s"),
+                                        "wall_time_s": m.get("wall_time_s"),
+                                        "compute_us_mean": m.get("compute_us_mean"), "ticks": tick_breakdown(run_dir)}
+            print(f"round {r + 1}/{args.rounds}  {follower:<24} {m.get('realtime_factor') or 0:6.1f}× real time "
+                  f"(physics alone {row['physics_rtf']:.1f}×)", flush=True)
+        row["physics_rtf_after"] = physics_alone_rtf()
+        rounds.append(row)
+    results = {"rounds": rounds, "followers": summarise(rounds, args.followers)}
+    print_ratio_table(results)
+    print_breakdown(results)
+    if args.extras:
+        results.update(extras(out_dir))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(results, indent=2))
-    return 0 if all(v["completed"] for v in flights.values()) else 1
+    return 1 if failed else 0
+
+
+def summarise(rounds: list[dict], followers: list[str]) -> dict:
+    """Per follower: the median over rounds of the chain's factor, of its round's physics factor (the
+    mean of the measurements before and after the round) and of their ratio; the breakdown averaged."""
+    out = {}
+    for f in followers:
+        chain, physics, ratio = [], [], []
+        for row in rounds:
+            rtf = row["flights"][f]["rtf"]
+            phys = 0.5 * (row["physics_rtf"] + row["physics_rtf_after"])
+            if rtf:
+                chain.append(rtf)
+                physics.append(phys)
+                ratio.append(rtf / phys)
+        ticks: dict = {}
+        for row in rounds:
+            for proc, acts in row["flights"][f]["ticks"].items():
+                for a, us in acts.items():
+                    ticks.setdefault(proc, {}).setdefault(a, []).append(us)
+        out[f] = {"chain_rtf": _median(chain), "physics_rtf": _median(physics), "ratio": _median(ratio),
+                  "ratio_range": [min(ratio), max(ratio)] if ratio else None,
+                  "us_per_tick": {p: {a: sum(v) / len(v) for a, v in acts.items()} for p, acts in ticks.items()}}
+    return out
+
+
+def _median(values: list[float]) -> float | None:
+    if not values:
+        return None
+    v = sorted(values)
+    mid = len(v) // 2
+    return v[mid] if len(v) % 2 else 0.5 * (v[mid - 1] + v[mid])
+
+
+def print_ratio_table(results: dict) -> None:
+    print()
+    print(f"{'follower':<24} {'chain ×':>8} {'physics ×':>10} {'ratio':>6} {'range':>12}")
+    for f, v in results["followers"].items():
+        lo, hi = v["ratio_range"] or (0.0, 0.0)
+        print(f"{f:<24} {v['chain_rtf'] or 0:8.1f} {v['physics_rtf'] or 0:10.1f} {v['ratio'] or 0:6.2f} "
+              f"{lo:5.2f}–{hi:<5.2f}")
+
+
+def print_breakdown(results: dict) -> None:
+    """µs of wall time per HIL tick (4 ms simulated), by process and activity."""
+    for f, v in results["followers"].items():
+        print(f"\n{f}: µs of wall time per HIL tick")
+        for proc, acts in v["us_per_tick"].items():
+            total = sum(acts.values())
+            cells = "  ".join(f"{a} {us:.0f}" for a, us in acts.items())
+            print(f"  {proc:<10} {total:6.0f}  = {cells}")
+
+
+def extras(out_dir: Path) -> dict:
+    """The older side-by-side figures: the plain-float physics against numpy, and what the GCS
+    streams and the spinning waits are worth (one NLGL lap each way)."""
+    results: dict = {"physics_us_per_step": physics_us_per_step(),
+                     "physics_numpy_us_per_step": numpy_physics_us_per_step()}
+    results["physics_numpy_ratio"] = results["physics_numpy_us_per_step"] / results["physics_us_per_step"]
+    print(f"\nphysics: {results['physics_us_per_step']:.1f} µs per 1 ms step "
+          f"(numpy arrays: {results['physics_numpy_us_per_step']:.1f} µs, ×{results['physics_numpy_ratio']:.0f})")
+    runs = {"default": FlightConfig(follower="nlgl", laps=1),
+            "heartbeat_only_gcs": FlightConfig(follower="nlgl", laps=1, gcs_streams=False),
+            "sleep_only_waits": FlightConfig(follower="nlgl", laps=1, spin_us=0.0)}
+    rtf = {name: fly(cfg, out_dir / f"nlgl-{name}").get("realtime_factor") for name, cfg in runs.items()}
+    results["nlgl_variants_rtf"] = rtf
+    print("NLGL one lap: " + ", ".join(f"{k} {v or 0:.1f}×" for k, v in rtf.items()))
+    return results
 
 
 # --- computational effort (Table 6, last column) ----------------------------------------------------

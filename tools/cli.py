@@ -91,6 +91,9 @@ def build_parser() -> Parser:
     b = sub.add_parser("bench", help="performance figures")
     b.add_argument("--json", type=Path, help="write the figures here")
     b.add_argument("--followers", nargs="*", default=list(FOLLOWERS))
+    b.add_argument("--rounds", type=int, default=3, help="interleaved rounds (physics alone, then each follower)")
+    b.add_argument("--extras", action="store_true",
+                   help="also plain floats vs numpy physics, and NLGL with quiet GCS streams and sleep-only waits")
     b.add_argument("--out", type=Path, default=Path("runs/bench"))
 
     e = sub.add_parser("experiment", help="the paper's campaigns (Tables 6-7, Figs 7-14), or the leaderboard")

@@ -81,7 +81,8 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
     mission = load_mission(cfg.mission) if cfg.mission else None  # a bad file fails before anything starts
     (north, east, down), yaw_deg = cfg.spawn()
     truth, summary, record = run_dir / "truth.bin", run_dir / "sitl.json", run_dir / "guidance.json"
-    for stale in (truth, summary, record):
+    ap_summary = run_dir / "autopilot.json"
+    for stale in (truth, summary, record, ap_summary):
         stale.unlink(missing_ok=True)
     mode = [] if cfg.lockstep else ["--realtime", "--speed", str(cfg.speed)]
     expected = expected_sim_time(cfg)
@@ -97,7 +98,7 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
                          "--spin-us", str(cfg.spin_us), *mode)
         ap_args = ["--airframe", cfg.airframe, "--param", f"QP_LINK_LAT_MS={cfg.latency_ms}", "--spin-us",
                    str(cfg.spin_us),
-                   "--tlog", str(run_dir / "gcs.tlog")]
+                   "--tlog", str(run_dir / "gcs.tlog"), "--summary", str(ap_summary)]
         if cfg.lockstep:
             ap_args += ["--lockstep-wait-client", "60"]
         if not cfg.gcs_streams:

@@ -173,9 +173,11 @@ class StackHandle:
     @property
     def truth(self) -> dict | None:
         """The latest ground-truth sample (``quadpath_interfaces.truth.truth_sample``), or None."""
+        from quadpath_interfaces.truth import truth_samples
+
         with self._cond:
             if self._truth is None and self._truth_raw is not None:
-                self._truth = json.loads(self._truth_raw)
+                self._truth = truth_samples(self._truth_raw)[-1]
             return self._truth
 
     @property
