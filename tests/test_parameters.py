@@ -104,20 +104,40 @@ def test_table4_holds_no_key_its_follower_does_not_declare():
 
 
 # --- the meta-rule, over everything registered ---------------------------------------------------------
+def refuses_an_unknown_key(make) -> bool:
+    """``make(params)`` builds a follower or path; True if it refuses a key nobody declared."""
+    try:
+        make({"no_such_key": 1.0})
+    except ParameterError as exc:
+        return "no_such_key" in str(exc)
+    return False
+
+
 @pytest.mark.parametrize("name", sorted(entries(FOLLOWER_GROUP)))
 def test_every_registered_follower_refuses_unknown_parameters(name):
     cls = follower_class(name)
+    assert refuses_an_unknown_key(lambda p: cls(Helix(), p, load_airframe()))
+    assert refuses_an_unknown_key(lambda p: make_follower(name, Helix(), p, load_airframe()))
     with pytest.raises(FollowerParameterError, match="unknown parameter 'no_such_key'"):
         cls(Helix(), {"no_such_key": 1.0}, load_airframe())
-    with pytest.raises(ParameterError, match="no_such_key"):
-        make_follower(name, Helix(), {"no_such_key": 1.0}, load_airframe())
     assert all(p.doc for p in cls.schema()), f"{name}: every parameter says what it is"
 
 
 @pytest.mark.parametrize("name", sorted(entries(PATH_GROUP)))
 def test_every_registered_path_refuses_unknown_parameters(name):
-    with pytest.raises(ParameterError, match="unknown parameter 'no_such_key'"):
-        build_path(name, {"no_such_key": 1.0})
+    assert refuses_an_unknown_key(lambda p: build_path(name, p))
+
+
+def test_the_meta_rule_catches_a_follower_that_swallows_keys():
+    """The guard itself: a follower that drops what it does not know would pass silently without it."""
+    base = follower_class("nlgl")
+
+    class Swallower(base):
+        def __init__(self, path, params, airframe):
+            super().__init__(path, {k: v for k, v in params.items() if k != "no_such_key"}, airframe)
+
+    assert not refuses_an_unknown_key(lambda p: Swallower(Helix(), p, load_airframe()))
+    assert not refuses_an_unknown_key(lambda p: None)  # a path function that ignores its input
 
 
 def make_a_number(x=1.0):
