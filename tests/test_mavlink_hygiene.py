@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from quadpath_interfaces.bus import open_session, query_json, sim_key
 from quadpath_interfaces.mavlink import mavlink as M
 from tests.mavlink_gcs import NAN, autopilot_log_clean, realtime_stack
 
@@ -87,27 +88,36 @@ def test_malformed_and_absurd_input_is_refused_while_hovering(run_dir):
 
 
 def test_a_flood_neither_crashes_nor_stalls_the_control_loop(run_dir):
+    """The simulator steps only when the autopilot answers, so its clock (asked over zenoh, off the
+    flooded link: the flood's source socket fills with the autopilot's replies, so the GCS's own view
+    of the time lags) shows whether the control loop kept ticking."""
     rng = random.Random(5)
     with realtime_stack(run_dir) as (stack, gcs):
-        gcs.take_off()
-        hover = gcs.position
-        before = gcs.sim_ms
-        bind = ("127.0.0.1", stack.ports.gcs_bind)
-        junk = garbage(gcs, rng)
-        unknown = bytes(gcs.mav.command_long_encode(1, 1, 42424, 0, 0, 0, 0, 0, 0, 0, 0).pack(gcs.mav))
-        listing = bytes(gcs.mav.param_request_list_encode(1, 1).pack(gcs.mav))
-        sent, seen = 0, [before]
-        for _ in range(FLOOD_SLICES):  # look at the vehicle's clock between slices of the flood
-            end = time.monotonic() + FLOOD_S / FLOOD_SLICES
-            while time.monotonic() < end:  # as fast as one Python sender goes, from the partner's own socket
-                for datagram in (unknown, listing, junk[sent % len(junk)]):
-                    gcs.conn.port.sendto(datagram, bind)
-                sent += 3
-            gcs.drain()
-            seen.append(gcs.sim_ms)
+        session = open_session(connect=[stack.ports.zenoh_endpoint])
+        try:
+            def sim_time() -> float:
+                return query_json(session, sim_key(stack.vehicle, "status"), timeout_s=10.0)["t"]
+
+            gcs.take_off()
+            hover = gcs.position
+            bind = ("127.0.0.1", stack.ports.gcs_bind)
+            junk = garbage(gcs, rng)
+            unknown = bytes(gcs.mav.command_long_encode(1, 1, 42424, 0, 0, 0, 0, 0, 0, 0, 0).pack(gcs.mav))
+            listing = bytes(gcs.mav.param_request_list_encode(1, 1).pack(gcs.mav))
+            sent, seen = 0, [sim_time()]
+            for _ in range(FLOOD_SLICES):  # look at the vehicle's clock between slices of the flood
+                end = time.monotonic() + FLOOD_S / FLOOD_SLICES
+                while time.monotonic() < end:  # as fast as one Python sender goes, from the partner's own socket
+                    for datagram in (unknown, listing, junk[sent % len(junk)]):
+                        gcs.conn.port.sendto(datagram, bind)
+                    sent += 3
+                seen.append(sim_time())
+        finally:
+            session.close()
         # behaviour, not a rate: the control loop ticked on (simulated time moved) all through the flood
         assert all(b > a for a, b in zip(seen, seen[1:])), \
             f"simulated time stood still under the flood ({sent} datagrams): {seen}"
+        gcs.drain()
         gcs.sleep_sim(2.0)
         assert holding(gcs, hover) and gcs.armed, f"the vehicle left its hold: {gcs.position}"
         ack = gcs.command(M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, wall_s=10.0)
