@@ -103,9 +103,8 @@ def physics_alone_rtf(wall_s: float = 1.5) -> float:
     return steps * sim.hil_period_us * 1e-6 / elapsed
 
 
-#: the per-tick breakdown: (process, file in the run folder, where its counters are)
-PROCESSES = (("sitl", "sitl.json", ("tick_costs",)), ("autopilot", "autopilot.json", ("tick_costs",)),
-             ("guidance", "guidance.json", ("tick_costs",)))
+#: the per-tick breakdown: each process's summary in the run folder, with its ``tick_costs``
+PROCESSES = (("sitl", "sitl.json"), ("autopilot", "autopilot.json"), ("guidance", "guidance.json"))
 
 
 def tick_breakdown(run_dir: Path) -> dict:
@@ -113,14 +112,12 @@ def tick_breakdown(run_dir: Path) -> dict:
     sitl = json.loads((run_dir / "sitl.json").read_text())
     ticks = sitl["tick_costs"]["ticks"]
     out = {}
-    for name, filename, keys in PROCESSES:
+    for name, filename in PROCESSES:
         try:
             doc = json.loads((run_dir / filename).read_text())
         except (OSError, ValueError):
             continue
-        for k in keys:
-            doc = doc.get(k) or {}
-        totals = doc.get("total_s") or {}
+        totals = (doc.get("tick_costs") or {}).get("total_s") or {}
         out[name] = {a: v / ticks * 1e6 for a, v in totals.items()} if ticks else {}
     return out
 
