@@ -18,6 +18,7 @@ from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
 from quadpath_interfaces.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE, open_session
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import COMP_AUTOPILOT, LOOPBACK, UdpEndpoint, mavlink
+from quadpath_interfaces.signing import read_key
 
 log = logging.getLogger("autopilot")
 
@@ -74,6 +75,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--no-zenoh", action="store_true")
     ap.add_argument("--spin-us", type=float, default=200.0,
                     help="poll this long without sleeping for the next HIL or lockstep message (0: sleep)")
+    ap.add_argument("--signing-key", type=Path, metavar="FILE",
+                    help="MAVLink 2 signing key file (40 bytes, quadpath keygen); every link then enforces "
+                         "it.  It need not exist: a first SETUP_SIGNING is kept there")
     ap.add_argument("--summary", type=Path, metavar="FILE",
                     help="write the run summary (ticks, wall time per activity) here at exit")
     ap.add_argument("--log-level", default="INFO")
@@ -87,7 +91,9 @@ def write_summary(path: Path, fc: FlightController) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     summary = {"ticks": fc.costs.ticks, "tick_costs": fc.costs.summary(),
                "links": {ln.name: {"rx": ln.endpoint.rx_messages, "dropped": ln.endpoint.rx_dropped,
-                                   "tx_datagrams": ln.endpoint.tx_messages} for ln in fc.links}}
+                                   "signing_rejected": dict(ln.endpoint.rx_rejected),
+                                   "tx_datagrams": ln.endpoint.tx_messages} for ln in fc.links},
+               "signing": fc.signing.active}
     path.write_text(json.dumps(summary, indent=2))
 
 
@@ -96,6 +102,7 @@ def main(argv=None) -> int:
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s autopilot %(levelname)s %(message)s")
     try:
         airframe = load_airframe(args.airframe)
+        signing_key = read_key(args.signing_key) if args.signing_key is not None else None
         params = ParamStore(load_gains(args.gains) + flight_params(airframe.hover_percent, args.system_id))
     except (ValueError, OSError) as exc:
         log.error("%s", exc)
@@ -122,7 +129,7 @@ def main(argv=None) -> int:
     fc = FlightController(airframe, params, args.home, hil, links, args.system_id,
                           lockstep_wait_s=args.lockstep_wait_client, lockstep_timeout_s=args.lockstep_timeout,
                           ground_truth_hz=args.ground_truth_hz, session=session, vehicle=args.vehicle,
-                          spin_s=args.spin_us * 1e-6)
+                          spin_s=args.spin_us * 1e-6, signing_key=signing_key, signing_key_file=args.signing_key)
 
     def stop(signum, _frame):
         log.info("signal %d: stopping", signum)
@@ -130,12 +137,14 @@ def main(argv=None) -> int:
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
-    log.info("autopilot: sim 127.0.0.1:%d, links %s", args.sim_port,
-             ", ".join(f"{ln.name} {ln.endpoint.local_port}->{ln.endpoint.remote[1]}" for ln in links))
+    log.info("autopilot: sim 127.0.0.1:%d, links %s, signing %s", args.sim_port,
+             ", ".join(f"{ln.name} {ln.endpoint.local_port}->{ln.endpoint.remote[1]}" for ln in links),
+             "on" if fc.signing.active else "off")
     try:
         gc.freeze()  # what start-up built lives for the run: keep it out of every collection
         fc.run()
     finally:
+        fc.signing.save_timestamp()
         if args.summary is not None:
             write_summary(args.summary, fc)
         for link in links:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import logging
 import time
+from pathlib import Path
 
 from autopilot.battery import Battery
 from autopilot.cascade import CascadeTarget, Table3Cascade
@@ -34,6 +35,7 @@ from autopilot.mission_transfer import MissionTransfer
 from autopilot.mixer import ThrustTorqueAllocator
 from autopilot.params import ParamProtocol, ParamStore
 from autopilot.setpoints import SetpointRejected, decode_actuator_target, decode_position_target
+from autopilot.signing import SigningControl
 from autopilot.snapshot import VehicleSnapshot
 from autopilot.telemetry import OnDemand, Telemetry, heartbeat, odometry_message
 from quadpath_interfaces.airframe import Airframe
@@ -41,6 +43,7 @@ from quadpath_interfaces.bus import autopilot_status_key
 from quadpath_interfaces.codec import messages as F
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, COMP_SIMULATOR, SocketWaiter, UdpEndpoint, mavlink
+from quadpath_interfaces.signing import SigningKey
 from quadpath_interfaces.tick_costs import TickCosts
 
 log = logging.getLogger(__name__)
@@ -61,7 +64,8 @@ ACTIVITIES = ("wait_simulator", "wait_guidance", "receive", "control", "sample",
 class FlightController:
     def __init__(self, airframe: Airframe, params: ParamStore, home: Home, hil: UdpEndpoint, links: list[Link],
                  system_id: int = 1, lockstep_wait_s: float = 0.0, lockstep_timeout_s: float = 2.0,
-                 ground_truth_hz: float = 10.0, session=None, vehicle: str = "quad", spin_s: float = 0.0):
+                 ground_truth_hz: float = 10.0, session=None, vehicle: str = "quad", spin_s: float = 0.0,
+                 signing_key: SigningKey | None = None, signing_key_file: Path | None = None):
         self.airframe = airframe
         self.params = params
         self.home = home
@@ -109,6 +113,8 @@ class FlightController:
         self._status_every_us = 100_000
         self._next_status_us = 0
         params.on_change(self._param_changed)
+        self.signing = SigningControl(links, signing_key, signing_key_file, self.notify,
+                                      lambda: self.commander.armed, self._for_us)
 
     # --- small services -------------------------------------------------------------------------
     @property
@@ -223,6 +229,8 @@ class FlightController:
                 self.commands.handle_set_mode(msg, link, addr)
             elif kind == "STATUSTEXT":
                 self._forward(link, msg)
+            elif kind == "SETUP_SIGNING":  # never forwarded: a key stays on the link it came by
+                self.signing.handle_setup(link, msg)
         except SetpointRejected as why:
             self._rejected_setpoints += 1
             self.notify_once(f"setpoint:{why}", M.MAV_SEVERITY_WARNING, f"Setpoint refused: {why}")

@@ -23,6 +23,7 @@ from guidance.watchdog import CallWatchdog
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
 from quadpath_interfaces.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE, guidance_status_key, open_session
 from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, mavlink
+from quadpath_interfaces.signing import load_key_file
 
 log = logging.getLogger("guidance")
 STATUS_EVERY_S = 0.1  # simulated s between guidance/status samples on zenoh
@@ -64,6 +65,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--max-sim-time", type=float, default=600.0, help="give up after this simulated time")
     ap.add_argument("--answer-delay-ms", type=float, default=0.0,
                     help="wait this many wall ms before each answer (a slow companion: lockstep must not care)")
+    ap.add_argument("--signing-key", type=Path, metavar="FILE",
+                    help="sign with the MAVLink 2 key in FILE and accept only what is signed with it")
     ap.add_argument("--vehicle", default=DEFAULT_VEHICLE)
     ap.add_argument("--zenoh-connect", action="append", default=None)
     ap.add_argument("--no-zenoh", action="store_true")
@@ -93,7 +96,8 @@ def main(argv=None) -> int:
         given = follower_settings(args.follower, args.params, args.set, args.rate_hz)
         cls = follower_class(args.follower)
         cls.resolve_params(given)  # refuse bad parameters before touching the vehicle
-        link = OffboardLink(args.bind_port, args.autopilot_port, args.system_id, airframe=airframe)
+        link = OffboardLink(args.bind_port, args.autopilot_port, args.system_id, airframe=airframe,
+                            signing_key=load_key_file(args.signing_key))
     except (ValueError, OSError) as exc:  # ParameterError and RegistryError are ValueErrors
         log.error("%s", exc)
         return 2

@@ -19,6 +19,7 @@ record says why and the autopilot's failsafe lands the vehicle.
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable
 
 from guidance.flight_plan import PathFlight, Phase, flight_record
@@ -30,6 +31,7 @@ from guidance.watchdog import CallWatchdog
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, Airframe, load_airframe
 from quadpath_interfaces.flight_record import FlightRecord
 from quadpath_interfaces.records import VehicleState
+from quadpath_interfaces.signing import SigningKey, load_key_file
 
 log = logging.getLogger(__name__)
 
@@ -84,9 +86,14 @@ def parse_connection(connection: str) -> int:
 class LockstepClient:
     def __init__(self, connection: str = "udpin://127.0.0.1:14540", system_id: int = 1,
                  airframe: Airframe | str | None = None, connect_timeout_s: float = 30.0,
-                 sample_timeout_s: float = 10.0, follower_timeout_s: float = 5.0):
+                 sample_timeout_s: float = 10.0, follower_timeout_s: float = 5.0,
+                 signing_key: SigningKey | str | os.PathLike | None = None):
+        """``signing_key``: a SigningKey or a key file, for a stack started with ``--signing-key``."""
         self.airframe = airframe if isinstance(airframe, Airframe) else load_airframe(airframe or DEFAULT_AIRFRAME)
-        self.link = OffboardLink(parse_connection(connection), None, system_id, airframe=self.airframe)
+        if signing_key is not None and not isinstance(signing_key, SigningKey):
+            signing_key = load_key_file(signing_key)
+        self.link = OffboardLink(parse_connection(connection), None, system_id, airframe=self.airframe,
+                                 signing_key=signing_key)
         self.connect_timeout_s = connect_timeout_s
         self.sample_timeout_s = sample_timeout_s
         self.follower_timeout_s = follower_timeout_s

@@ -28,6 +28,7 @@ from quadpath_interfaces.mavlink import (
 )
 from quadpath_interfaces.px4 import FlightMode, decode_custom_mode
 from quadpath_interfaces.records import PositionYaw, ThrustTorque, VehicleState, VelocityAltitudeYaw
+from quadpath_interfaces.signing import LINK_ID_GUIDANCE, LinkSigning, SigningClock, SigningKey
 from quadpath_interfaces.tick_costs import TickCosts
 
 log = logging.getLogger(__name__)
@@ -74,11 +75,15 @@ def state_from_odometry(msg) -> VehicleState:
 
 class OffboardLink:
     def __init__(self, bind_port: int, autopilot_port: int | None, target_system: int = 1, system_id: int = 1,
-                 airframe=None):
-        """``autopilot_port`` None: learn it from the autopilot's first datagram (as MAVSDK's udpin://)."""
+                 airframe=None, signing_key: SigningKey | None = None):
+        """``autopilot_port`` None: learn it from the autopilot's first datagram (as MAVSDK's udpin://).
+        ``signing_key``: sign everything and accept only what is signed with it (the autopilot's key)."""
         remote = None if autopilot_port is None else (LOOPBACK, autopilot_port)
         self.endpoint = UdpEndpoint((LOOPBACK, bind_port), remote, system_id, COMP_ONBOARD,
                                     latch=autopilot_port is None, name="offboard")
+        if signing_key is not None:
+            self.endpoint.use_signing(LinkSigning(signing_key.secret, SigningClock(signing_key.timestamp),
+                                                  LINK_ID_GUIDANCE))
         self.target = (target_system, M.MAV_COMP_ID_AUTOPILOT1)
         self.status = VehicleStatus()
         self.airframe = airframe

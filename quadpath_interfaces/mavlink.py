@@ -17,6 +17,7 @@ import time
 from pymavlink.dialects.v20 import common as mavlink
 
 from quadpath_interfaces.codec import Record, decode_frame
+from quadpath_interfaces.signing import LinkSigning, Rejection, RejectionHook, frame_message_id
 
 os.environ.setdefault("MAVLINK20", "1")  # pymavlink.mavutil, where a program uses it, speaks MAVLink 2 too
 log = logging.getLogger(__name__)
@@ -103,7 +104,10 @@ class UdpEndpoint:
     """A UDP socket that speaks MAVLink 2 to one partner.
 
     ``bind``: local (host, port); ``remote``: where to send before anyone has written to us.
-    With ``latch`` the first sender becomes the partner, as PX4 does for localhost."""
+    With ``latch`` the first sender becomes the partner, as PX4 does for localhost.
+    ``use_signing`` makes it sign what it sends and refuse what is not signed with the same key
+    (quadpath_interfaces.signing); refused frames are counted in ``rx_rejected``, apart from the
+    malformed ones in ``rx_dropped``."""
 
     def __init__(self, bind: tuple[str, int] | None, remote: tuple[str, int] | None,
                  system_id: int, component_id: int, latch: bool = True, name: str = "link"):
@@ -120,6 +124,21 @@ class UdpEndpoint:
         self.rx_dropped = 0
         self.tx_messages = 0
         self.tx_errors = 0
+        self.signing: LinkSigning | None = None
+        self.on_rejected: RejectionHook | None = None  # told of every refused frame
+        self.rx_rejected = {why.value: 0 for why in Rejection}
+        self._decoder = self.mav
+
+    def use_signing(self, signing: LinkSigning | None) -> None:
+        """Sign and check with ``signing`` from now on (None: neither).  pymavlink signs what is
+        sent; what arrives is checked by ``signing`` and decoded by a MAVLink without a key."""
+        self.signing = signing
+        state = self.mav.signing
+        if signing is None:
+            state.secret_key, state.sign_outgoing, self._decoder = None, False, self.mav
+            return
+        state.secret_key, state.sign_outgoing, state.link_id = signing.secret, True, signing.link_id
+        self._decoder = mavlink.MAVLink(None)
 
     # pymavlink calls file.write(buf) from MAVLink.send()
     def write(self, data: bytes) -> None:
@@ -136,11 +155,13 @@ class UdpEndpoint:
         (the fast path), anything else (or any message on a signing link) goes through pymavlink."""
         mav = self.mav
         if isinstance(msg, Record):
-            if not mav.signing.sign_outgoing:
+            if self.signing is None:
                 buf = msg.pack(mav.seq, mav.srcSystem, mav.srcComponent)
                 mav.seq = (mav.seq + 1) % 256
                 return buf
             msg = msg.to_pymavlink()
+        if self.signing is not None:
+            mav.signing.timestamp = self.signing.clock.stamp()  # pymavlink signs with it
         buf = msg.pack(mav)
         mav.seq = (mav.seq + 1) % 256
         return buf
@@ -203,15 +224,16 @@ class UdpEndpoint:
         Each datagram holds whole frames (MAVLink over UDP), so it is cut into frames by their
         headers and only those are decoded: garbage is skipped at C speed (pymavlink's robust parser
         walks it byte by byte in Python, which let a flood of junk stall the loop), and what one
-        datagram leaves unfinished never swallows the start of the next."""
+        datagram leaves unfinished never swallows the start of the next.  On a signing link a whole
+        frame is then checked: what is refused is counted apart from what is malformed."""
         out = []
-        decode = self.mav.decode
-        fast = self.mav.signing.secret_key is None  # a signing link checks every frame in pymavlink
+        decode = self._decoder.decode
+        signing = self.signing
         frames, garbage = split_frames(data)
         self.rx_dropped += garbage
         for frame in frames:
             try:
-                msg = decode_frame(frame) if fast else None  # streaming messages: no pymavlink objects
+                msg = decode_frame(frame)  # streaming messages, unsigned: no pymavlink objects
                 if msg is None:
                     msg = decode(bytearray(frame))
             except Exception:  # noqa: BLE001 - a bad CRC or length (MAVError), or pymavlink failing on odd input
@@ -219,10 +241,17 @@ class UdpEndpoint:
                 continue
             if msg.get_msgId() < 0:  # an id the dialect does not know
                 self.rx_dropped += 1
+            elif signing is not None and (why := signing.check(frame)) is not None:
+                self._rejected(why, frame)
             else:
                 self.rx_messages += 1
                 out.append(msg)
         return out
+
+    def _rejected(self, why: Rejection, frame: bytes) -> None:
+        self.rx_rejected[why.value] += 1
+        if self.on_rejected is not None:
+            self.on_rejected(why, frame_message_id(frame))
 
     def close(self) -> None:
         self.sock.close()

@@ -15,6 +15,7 @@ from guidance.followers import FOLLOWERS, FollowerError
 from guidance.parameters import ParameterError, parse_assignment, read_params_file
 from guidance.registry import MISSION, follower_class
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
+from quadpath_interfaces.signing import SigningKey, load_key_file, write_key
 from tools.flight import FlightConfig, fly, print_progress
 from tools.formatting import number
 from tools.launch import Stack, StackPorts
@@ -69,6 +70,8 @@ def build_parser() -> Parser:
     f.add_argument("--follower-timeout", type=float, default=1.0, metavar="S",
                    help="wall s a follower call may take before it counts as hung (default 1)")
     f.add_argument("--quiet-gcs", action="store_true", help="GCS link sends HEARTBEAT only")
+    f.add_argument("--signing-key", type=Path, metavar="FILE",
+                   help="sign every MAVLink link with this key (quadpath keygen FILE)")
     f.add_argument("--json", type=Path, help="write the metrics JSON here")
     f.add_argument("--out", type=Path, help="run folder (logs, truth log); default runs/fly-<follower>")
 
@@ -83,8 +86,15 @@ def build_parser() -> Parser:
     u.add_argument("--gcs", default="18570:14550", help="GCS link BIND:REMOTE")
     u.add_argument("--api", default="14580:14540", help="API link BIND:REMOTE")
     u.add_argument("--endpoint", action="append", default=[], help="extra link BIND:REMOTE (repeatable)")
+    u.add_argument("--signing-key", type=Path, metavar="FILE",
+                   help="the autopilot's signing key file: every link enforces it (it need not exist yet: "
+                        "a first SETUP_SIGNING is kept there)")
     u.add_argument("--zenoh-port", type=int, default=7447)
     u.add_argument("--out", type=Path, default=Path("runs/up"), help="log folder")
+
+    k = sub.add_parser("keygen", help="write a fresh MAVLink 2 signing key file (40 bytes, mode 0600)")
+    k.add_argument("file", type=Path)
+    k.add_argument("--force", action="store_true", help="replace an existing key")
 
     sub.add_parser("list", help="the followers and paths available (built-in and installed), with their parameters")
 
@@ -117,6 +127,8 @@ def main(argv=None) -> int:
             return cmd_fly(args)
         if args.command == "up":
             return cmd_up(args)
+        if args.command == "keygen":
+            return cmd_keygen(args)
         if args.command == "list":
             from tools.catalogue import print_catalogue
 
@@ -150,9 +162,11 @@ def cmd_fly(args) -> int:
                        airframe=args.airframe, rate_hz=args.rate_hz,
                        follower_params=str(args.params.resolve()) if args.params else None,
                        follower_set=dict(args.set), path_set=path_set, gcs_streams=not args.quiet_gcs,
-                       mission=str(args.mission) if args.mission else None, follower_timeout_s=args.follower_timeout)
+                       mission=str(args.mission) if args.mission else None, follower_timeout_s=args.follower_timeout,
+                       signing_key=str(args.signing_key) if args.signing_key else None)
     try:
         check_flight(cfg, explicit_laps=args.laps)
+        load_key_file(cfg.signing_key)
     except (ValueError, FollowerError) as exc:  # unknown names, parameters, refusals: before anything starts
         return misuse(str(exc))
     if cfg.laps <= 0 or cfg.speed <= 0 or cfg.follower_timeout_s <= 0:
@@ -293,6 +307,17 @@ def print_tables(summary: dict) -> None:
                 print(f"  {f:24} " + " ".join(f"{x:>5}" for x in cells))
 
 
+def cmd_keygen(args) -> int:
+    """``quadpath keygen FILE``: a random 32-byte secret and the current timestamp, PX4's format."""
+    if args.file.exists() and not args.force:
+        print(f"quadpath keygen: error: {args.file} exists (--force replaces it; every party needs the new key)",
+              file=sys.stderr)
+        return 2
+    write_key(args.file, SigningKey.generate())
+    print(f"quadpath keygen: wrote {args.file} (mode 0600); pass it as --signing-key to quadpath up/fly")
+    return 0
+
+
 def cmd_up(args) -> int:
     try:
         gcs_bind, gcs_remote = (int(v) for v in args.gcs.split(":"))
@@ -308,6 +333,8 @@ def cmd_up(args) -> int:
         sitl = stack.start_sitl("--spawn", args.spawn, "--wind", args.wind, "--seed", str(args.seed),
                                 "--airframe", args.airframe, *mode)
         extra = [a for e in args.endpoint for a in ("--endpoint", e)]
+        if args.signing_key is not None:
+            extra += ["--signing-key", str(args.signing_key.resolve())]
         ap = stack.start_autopilot("--airframe", args.airframe, "--tlog", str(args.out / "gcs.tlog"), *extra)
         time.sleep(0.5)
         if not (sitl.running() and ap.running()):
@@ -320,6 +347,9 @@ def cmd_up(args) -> int:
             print(f"  extra                             udp {e}")
         print(f"  zenoh truth + sim control         tcp/127.0.0.1:{args.zenoh_port}  quadpath/quad/...")
         print(f"  GCS link telemetry log            {args.out / 'gcs.tlog'}  (mavlogdump.py reads it)")
+        if args.signing_key is not None:
+            state = "every link signed" if args.signing_key.exists() else "no key yet: a first SETUP_SIGNING sets it"
+            print(f"  MAVLink 2 signing                 {args.signing_key}  ({state})")
         print("  Ctrl-C stops", flush=True)
         try:
             while not stopping and sitl.running() and ap.running():

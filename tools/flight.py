@@ -17,6 +17,7 @@ from quadpath_interfaces.airframe import DEFAULT_AIRFRAME
 from quadpath_interfaces.bus import guidance_status_key, open_session
 from quadpath_interfaces.frames import flip, flip_yaw
 from quadpath_interfaces.geodesy import Home
+from quadpath_interfaces.signing import load_key_file
 from tools.launch import Stack, StackPorts
 from tools.metrics import flight_metrics
 from tools.mission_file import load_mission, upload_mission
@@ -48,6 +49,7 @@ class FlightConfig:
     wall_timeout_s: float | None = None
     follower_timeout_s: float = 1.0  # wall s a follower call may take before it counts as hung
     answer_delay_ms: float = 0.0  # the guidance waits this long (wall) before each answer: a test of lockstep
+    signing_key: str | None = None  # a MAVLink 2 signing key file: the autopilot, guidance and mission upload sign
 
     def course(self) -> CoursePath | None:
         """The course the guidance will fly (None for a mission: it is downloaded in flight)."""
@@ -79,6 +81,8 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.json").write_text(json.dumps(asdict(cfg), indent=2))
     mission = load_mission(cfg.mission) if cfg.mission else None  # a bad file fails before anything starts
+    signing_key = load_key_file(cfg.signing_key)  # so does a missing key
+    signing = [] if cfg.signing_key is None else ["--signing-key", str(Path(cfg.signing_key).resolve())]
     (north, east, down), yaw_deg = cfg.spawn()
     truth, summary, record = run_dir / "truth.bin", run_dir / "sitl.json", run_dir / "guidance.json"
     ap_summary = run_dir / "autopilot.json"
@@ -103,10 +107,10 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
             ap_args += ["--lockstep-wait-client", "60"]
         if not cfg.gcs_streams:
             ap_args += ["--gcs-streams", "heartbeat"]
-        stack.start_autopilot(*ap_args)
+        stack.start_autopilot(*ap_args, *signing)
         if mission is not None:
-            upload_mission(mission.items(Home()), stack.ports.gcs_remote)
-        g_args = ["--follower", cfg.follower, "--path", cfg.path, "--laps", str(cfg.laps), "--airframe",
+            upload_mission(mission.items(Home()), stack.ports.gcs_remote, signing_key=signing_key)
+        g_args = [*signing, "--follower", cfg.follower, "--path", cfg.path, "--laps", str(cfg.laps), "--airframe",
                   cfg.airframe, "--record", str(record), "--max-sim-time", str(max_sim),
                   "--follower-timeout", str(cfg.follower_timeout_s), "--answer-delay-ms", str(cfg.answer_delay_ms)]
         g_args += [] if cfg.lockstep else ["--realtime"]

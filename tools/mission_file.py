@@ -21,6 +21,7 @@ from pathlib import Path
 
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import LOOPBACK, mavlink
+from quadpath_interfaces.signing import LINK_ID_MISSION_UPLOAD, SigningKey, setup_pymavlink_signing
 
 log = logging.getLogger(__name__)
 M = mavlink
@@ -105,13 +106,16 @@ def load_mission(path: Path | str) -> MissionPlan:
     return MissionPlan(tuple(waypoints), end)
 
 
-def upload_mission(items: list, gcs_port: int, timeout_s: float = 20.0) -> None:
+def upload_mission(items: list, gcs_port: int, timeout_s: float = 20.0, signing_key: SigningKey | None = None) -> None:
     """Upload ``items`` over the autopilot's GCS link as a ground station listening on
-    127.0.0.1:``gcs_port`` (the link's remote port) does; raises RuntimeError if it is refused."""
+    127.0.0.1:``gcs_port`` (the link's remote port) does; raises RuntimeError if it is refused.
+    ``signing_key``: the stack's, for a signed stack."""
     from pymavlink import mavutil
 
     conn = mavutil.mavlink_connection(f"udpin:{LOOPBACK}:{gcs_port}", source_system=GCS_IDS[0],
                                       source_component=GCS_IDS[1])
+    if signing_key is not None:
+        setup_pymavlink_signing(conn, signing_key, LINK_ID_MISSION_UPLOAD)
     try:
         deadline = time.monotonic() + timeout_s
         if conn.wait_heartbeat(timeout=timeout_s) is None:

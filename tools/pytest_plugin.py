@@ -17,7 +17,7 @@ The factory
 -----------
 ``quadpath_stack(airframe="table5", wind="none", seed=0, spawn=(0, 0, 0), spawn_yaw_deg=0.0,
 lockstep=True, speed=1.0, latency_ms=0.0, params=None, gcs_streams="default", wait_client_s=60.0,
-max_sim_time_s=None, truth_every=5, wall_factor=None, run_dir=None)`` starts ``python -m sitl`` and
+max_sim_time_s=None, truth_every=5, wall_factor=None, signing_key=None, run_dir=None)`` starts ``python -m sitl`` and
 ``python -m autopilot`` on free 127.0.0.1 ports (``tools.launch.Stack``) and returns a ``StackHandle``.
 
 * ``spawn`` is north, east, down in metres (MAVLink NED) and ``spawn_yaw_deg`` the NED yaw: put the
@@ -28,6 +28,9 @@ max_sim_time_s=None, truth_every=5, wall_factor=None, run_dir=None)`` starts ``p
   for tools that do not answer samples (MAVSDK, pymavlink, QGroundControl).
 * ``latency_ms``: the lockstep link latency (autopilot parameter ``QP_LINK_LAT_MS``); ``params``: other
   autopilot parameters at boot, ``{"COM_OF_LOSS_T": 2.0}``.
+* ``signing_key``: a MAVLink 2 signing key file for the autopilot (``--signing-key``; it need not
+  exist yet); pass the same file to ``LockstepClient(..., signing_key=FILE)`` or sign your pymavlink
+  connection with ``quadpath_interfaces.signing.setup_pymavlink_signing``.
 * ``truth_every``: publish ground truth on zenoh every N HIL steps (4 ms each); the truth *log* always
   holds every step.  ``wall_factor``: wall seconds allowed per simulated second of a wait (default 10
   in lockstep, 3/speed in real time) on top of 60 s — so a wait can never hang a test.
@@ -361,7 +364,7 @@ def start_stack(run_dir: Path, *, airframe: str | None = None, wind: str = "none
                 lockstep: bool = True, speed: float = 1.0, latency_ms: float = 0.0,
                 params: dict[str, float] | None = None, gcs_streams: str = "default", wait_client_s: float = 60.0,
                 max_sim_time_s: float | None = None, truth_every: int = 5, wall_factor: float | None = None,
-                log_level: str = "INFO") -> StackHandle:
+                signing_key: str | Path | None = None, log_level: str = "INFO") -> StackHandle:
     """sitl + autopilot on free ports, their logs and truth log in ``run_dir`` (module docstring)."""
     from quadpath_interfaces.airframe import DEFAULT_AIRFRAME
     from quadpath_interfaces.bus import open_session
@@ -393,6 +396,8 @@ def start_stack(run_dir: Path, *, airframe: str | None = None, wind: str = "none
             ap_args += ["--param", f"{name}={value}"]
         if lockstep:
             ap_args += ["--lockstep-wait-client", str(wait_client_s)]
+        if signing_key is not None:
+            ap_args += ["--signing-key", str(Path(signing_key).resolve())]
         autopilot = stack.start_autopilot(*ap_args)
         _wait_listening(stack.ports.zenoh, sitl, 60.0)
         session = open_session(connect=[stack.ports.zenoh_endpoint])
