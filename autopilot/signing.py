@@ -71,7 +71,7 @@ class SigningControl:
             if link.name in self._told:
                 return
             self._told.add(link.name)
-            self.notify(M.MAV_SEVERITY_WARNING, f"Signing: {link.name} refused {why.value} msg {msg_id}")
+            self.notify(M.MAV_SEVERITY_WARNING, f"Signing: {link.name} refused {why.words} msg {msg_id}")
         return rejected
 
     def handle_setup(self, link, msg) -> None:

@@ -81,6 +81,11 @@ class SigningKey:
         return cls(secrets.token_bytes(SECRET_LEN), timestamp_now())
 
     @classmethod
+    def from_passphrase(cls, passphrase: str) -> SigningKey:
+        """The key MAVProxy's ``signing setup`` / ``signing key PASSPHRASE`` use: SHA-256 of the words."""
+        return cls(hashlib.sha256(passphrase.encode("ascii")).digest(), timestamp_now())
+
+    @classmethod
     def from_bytes(cls, data: bytes) -> SigningKey:
         if len(data) != KEY_FILE_LEN:
             raise ValueError(f"a signing key file is {KEY_FILE_LEN} bytes, not {len(data)}")
@@ -170,9 +175,15 @@ class SigningClock:
 
 
 class Rejection(enum.Enum):
+    """Why a frame was refused; the value is its counter's name."""
+
     UNSIGNED = "unsigned"
     BAD_SIGNATURE = "bad_signature"
     REPLAY = "replay"
+
+    @property
+    def words(self) -> str:
+        return {"unsigned": "unsigned", "bad_signature": "badly signed", "replay": "replayed"}[self.value]
 
 
 def frame_message_id(frame) -> int:

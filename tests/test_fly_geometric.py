@@ -13,6 +13,7 @@ from dataclasses import replace
 import pytest
 
 from quadpath_interfaces.bus import guidance_status_key, open_session
+from quadpath_interfaces.signing import SigningKey, write_key
 from quadpath_interfaces.truth import TruthLog
 from tools.flight import FlightConfig, fly
 from tools.launch import Stack
@@ -45,22 +46,28 @@ def test_two_helix_laps_match_the_paper(follower, run_dir):
 @pytest.mark.timeout(900)  # three flights, one of them beside a busy core
 def test_same_seed_gives_bit_identical_truth_logs(tmp_path):
     """Lockstep determinism, ArduPilot style: the same flight under other wall-clock conditions — no
-    spinning in the lockstep waits, a busy core, a companion that answers 3 ms late — gives the same
-    bytes.  Another seed gives other bytes."""
+    spinning in the lockstep waits, a busy core, a companion that answers 3 ms late, MAVLink 2 signing
+    on every link (other bytes, wall-clock timestamps) — gives the same bytes.  Another seed gives
+    other bytes."""
     cfg = FlightConfig(follower="carrot", laps=0.5, wind="paper", seed=11)
     digests = []
     first = fly(cfg, tmp_path / "run0")
     assert first["completed"], first.get("failure")
     digests.append(hashlib.sha256((tmp_path / "run0" / "truth.bin").read_bytes()).hexdigest())
+    key_file = tmp_path / "signing.key"
+    write_key(key_file, SigningKey.generate())
     hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])  # one core busy for the whole flight
     try:
-        other_wall = fly(replace(cfg, spin_us=0.0, answer_delay_ms=3.0), tmp_path / "run1")
+        other_wall = fly(replace(cfg, spin_us=0.0, answer_delay_ms=3.0, signing_key=str(key_file)), tmp_path / "run1")
     finally:
         hog.kill()
         hog.wait(10)
     assert other_wall["completed"], other_wall.get("failure")
     digests.append(hashlib.sha256((tmp_path / "run1" / "truth.bin").read_bytes()).hexdigest())
     assert digests[0] == digests[1]
+    signed = json.loads((tmp_path / "run1" / "autopilot.json").read_text())
+    assert signed["signing"] and signed["links"]["api"]["rx"] > 1000  # the guidance's signed answers, all taken
+    assert signed["links"]["api"]["signing_rejected"] == {"unsigned": 0, "bad_signature": 0, "replay": 0}
     other = fly(FlightConfig(follower="carrot", laps=0.5, wind="paper", seed=12), tmp_path / "other")
     assert hashlib.sha256((tmp_path / "other" / "truth.bin").read_bytes()).hexdigest() != digests[0]
     assert other["completed"]

@@ -3,15 +3,17 @@
 (signed commands, setpoints and PARAM_SETs act; unsigned or wrongly signed ones are ignored,
 counted and told once; a replayed frame is refused; HEARTBEAT is welcome unsigned), SETUP_SIGNING's
 rules (refused while armed, a signed change, disabling with zeros, trust on first use), the key
-file kept at exit, and a lockstep flight that signs flying exactly as one that does not.
+file kept at exit, and MAVSDK (which does not sign) refused cleanly, then welcome without a key.
+A lockstep flight that signs flies exactly as one that does not: tests/test_fly_geometric.py.
 
 The rules share one real-time stack, in the order a vehicle's life would take them: start-up is
 what costs wall time."""
 
 from __future__ import annotations
 
-import hashlib
+import asyncio
 import json
+import warnings
 
 import pytest
 
@@ -20,13 +22,20 @@ from quadpath_interfaces.mavlink import mavlink as M
 from quadpath_interfaces.px4 import FlightMode
 from quadpath_interfaces.signing import SigningKey
 from tests.mavlink_gcs import Gcs, autopilot_log_clean, realtime_stack
-from tools.flight import FlightConfig, fly
 from tools.launch import free_port
 
-pytestmark = pytest.mark.integration
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore", FutureWarning)  # mavsdk 3.17 says the gRPC API moves to mavsdk-grpc
+    from mavsdk import System
+    from mavsdk.action import ActionError
+
+pytestmark = [pytest.mark.integration,
+              pytest.mark.filterwarnings("ignore::DeprecationWarning:mavsdk.system")]  # its importlib use
 
 REFUSED_WALL_S = 0.75  # wall s to wait for an answer that must not come (a real answer takes milliseconds)
 GCS_LINK_ID = 2  # the ground station's own link id in its signatures
+MAVSDK_SPEED = 2.0  # MAVSDK's timeouts are wall time (tests/test_mavsdk.py)
+MAVSDK_STEP_S = 30.0  # wall bound of any one MAVSDK step
 MASK_POSITION_YAW = 2552  # position and yaw (PX4 type_mask, as guidance.offboard)
 
 
@@ -95,8 +104,8 @@ def test_a_signed_stack_obeys_its_key_and_setup_signing_rules(run_dir):
         assert refused(gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         set_param(gcs, "MIS_TAKEOFF_ALT", 4.0)
         setpoints(gcs)
-        assert gcs.wait_message("STATUSTEXT", lambda m: m.text == "Signing: gcs refused unsigned msg 76") \
-            or "Signing: gcs refused unsigned msg 76" in gcs.texts, gcs.texts
+        told = "Signing: gcs refused unsigned msg 76"  # COMMAND_LONG, told once
+        assert told in gcs.texts or gcs.wait_message("STATUSTEXT", lambda m: m.text == told), gcs.texts
         second = Gcs(extra_remote)  # a second station, unsigned, on an extra endpoint: heartbeats only get in
         try:
             second.connect()
@@ -114,6 +123,7 @@ def test_a_signed_stack_obeys_its_key_and_setup_signing_rules(run_dir):
         assert gcs.result(M.MAV_CMD_DO_SET_MODE, 1, FlightMode.OFFBOARD.main, FlightMode.OFFBOARD.sub) \
             == M.MAV_RESULT_DENIED  # none of those setpoints counted
         assert param(gcs, "MIS_TAKEOFF_ALT") == pytest.approx(2.5)  # nor the PARAM_SETs
+        assert gcs.texts.count(told) == 1
 
         # signed with the key: setpoints, parameters and commands act
         setpoints(gcs)
@@ -143,6 +153,7 @@ def test_a_signed_stack_obeys_its_key_and_setup_signing_rules(run_dir):
         assert accepted(gcs, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
         assert S.read_key(key_file).secret == rotated.secret  # (its STATUSTEXT went out signed with the new key)
         assert "Signing: key changed" in stack.processes["autopilot"].log_path.read_text()
+        assert "Signing: gcs refused badly signed msg 76" in stack.processes["autopilot"].log_path.read_text()
 
         # an all-zero key, signed, disables signing: unsigned commands act again
         setup_signing(gcs, S.DISABLED)
@@ -167,17 +178,46 @@ def test_a_signed_stack_obeys_its_key_and_setup_signing_rules(run_dir):
     assert kept.secret == trusted.secret and kept.timestamp >= before_exit  # the clock, kept at exit
 
 
-def test_a_signed_lockstep_flight_flies_exactly_as_an_unsigned_one(tmp_path):
-    key_file = tmp_path / "flight.key"
-    S.write_key(key_file, SigningKey.generate())
-    cfg = dict(follower="nlgl", path="line", path_set={"length_m": 1.0}, laps=1)
-    digests = []
-    for name, signing in (("unsigned", None), ("signed", str(key_file))):
-        m = fly(FlightConfig(**cfg, signing_key=signing), tmp_path / name)
-        assert m["completed"], m
-        digests.append(hashlib.sha256((tmp_path / name / "truth.bin").read_bytes()).hexdigest())
-    assert digests[0] == digests[1]
-    links = json.loads((tmp_path / "signed" / "autopilot.json").read_text())["links"]
-    assert json.loads((tmp_path / "signed" / "autopilot.json").read_text())["signing"] is True
-    assert links["api"]["rx"] > 100 and links["api"]["signing_rejected"] == {"unsigned": 0, "bad_signature": 0,
-                                                                              "replay": 0}
+async def _arm(drone, timeout_s: float) -> str | None:
+    """None if MAVSDK's arm succeeded, else its error's text."""
+    try:
+        await asyncio.wait_for(drone.action.arm(), timeout_s)
+    except (ActionError, asyncio.TimeoutError) as exc:
+        return str(exc) or type(exc).__name__
+    return None
+
+
+async def _mavsdk_refused_then_welcome(drone, api_port: int, gcs: Gcs) -> dict:
+    await asyncio.wait_for(drone.connect(system_address=f"udpin://127.0.0.1:{api_port}"), MAVSDK_STEP_S)
+    async for state in drone.core.connection_state():  # it hears the vehicle: HEARTBEAT goes unsigned
+        if state.is_connected:
+            break
+    out = {"signed_arm_error": await _arm(drone, MAVSDK_STEP_S)}
+    setup_signing(gcs, S.DISABLED)  # the ground station, signed, turns signing off
+    sign(gcs, None)
+    out["unsigned_arm_error"] = await _arm(drone, MAVSDK_STEP_S)
+    await asyncio.wait_for(drone.action.disarm(), MAVSDK_STEP_S)
+    return out
+
+
+def test_mavsdk_is_refused_cleanly_on_a_signed_stack_and_welcome_without_a_key(run_dir):
+    key_file = run_dir / "vehicle.key"
+    key = SigningKey.generate()
+    S.write_key(key_file, key)
+    grpc_port = free_port()
+    with realtime_stack(run_dir, "--signing-key", str(key_file), speed=MAVSDK_SPEED) as (stack, gcs):
+        sign(gcs, key)
+        drone = System(port=grpc_port)
+        try:
+            out = asyncio.run(asyncio.wait_for(_mavsdk_refused_then_welcome(drone, stack.ports.api_remote, gcs),
+                                               4 * MAVSDK_STEP_S))
+        finally:
+            server = drone._server_process  # MAVSDK keeps the Popen of the server it started
+            if server is not None:
+                server.kill()
+                server.wait(10)
+        log = stack.processes["autopilot"].log_path.read_text()
+        assert autopilot_log_clean(stack)
+    assert out["signed_arm_error"] is not None  # MAVSDK's arm timed out: the vehicle never heard it
+    assert "Signing: api refused unsigned msg 76" in log and "Armed" not in log.split("Signing: disabled")[0]
+    assert out["unsigned_arm_error"] is None, out

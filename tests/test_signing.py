@@ -90,6 +90,19 @@ def test_the_timestamp_counts_10_us_from_2015_as_pymavlink_does():
     assert "secret" not in repr(key) and str(key.secret) not in repr(key)
 
 
+def test_keygen_writes_a_random_key_or_mavproxys_from_a_passphrase(tmp_path):
+    from tools.cli import main
+
+    assert main(["keygen", str(tmp_path / "a.key")]) == 0
+    assert main(["keygen", str(tmp_path / "a.key")]) == 2  # never overwrites a key by surprise
+    assert main(["keygen", str(tmp_path / "b.key")]) == 0
+    a, b = S.read_key(tmp_path / "a.key"), S.read_key(tmp_path / "b.key")
+    assert a.secret != b.secret and stat.S_IMODE((tmp_path / "a.key").stat().st_mode) == 0o600
+    assert main(["keygen", str(tmp_path / "a.key"), "--force", "--passphrase", "correct horse"]) == 0
+    import hashlib
+    assert S.read_key(tmp_path / "a.key").secret == hashlib.sha256(b"correct horse").digest()  # MAVProxy's
+
+
 def test_the_clock_never_repeats_and_follows_good_signatures():
     clock = SigningClock(S.timestamp_now() + 10 * S.TICKS_PER_S)  # a stored timestamp ahead of the wall
     first = clock.stamp()

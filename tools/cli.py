@@ -94,6 +94,8 @@ def build_parser() -> Parser:
 
     k = sub.add_parser("keygen", help="write a fresh MAVLink 2 signing key file (40 bytes, mode 0600)")
     k.add_argument("file", type=Path)
+    k.add_argument("--passphrase", metavar="WORDS",
+                   help="derive the key from WORDS as MAVProxy's 'signing key WORDS' does (SHA-256), not at random")
     k.add_argument("--force", action="store_true", help="replace an existing key")
 
     sub.add_parser("list", help="the followers and paths available (built-in and installed), with their parameters")
@@ -308,12 +310,18 @@ def print_tables(summary: dict) -> None:
 
 
 def cmd_keygen(args) -> int:
-    """``quadpath keygen FILE``: a random 32-byte secret and the current timestamp, PX4's format."""
+    """``quadpath keygen FILE``: a random 32-byte secret (or MAVProxy's from a passphrase) and the
+    current timestamp, in PX4's format."""
     if args.file.exists() and not args.force:
         print(f"quadpath keygen: error: {args.file} exists (--force replaces it; every party needs the new key)",
               file=sys.stderr)
         return 2
-    write_key(args.file, SigningKey.generate())
+    try:
+        key = SigningKey.generate() if args.passphrase is None else SigningKey.from_passphrase(args.passphrase)
+    except UnicodeEncodeError:
+        print("quadpath keygen: error: MAVProxy's passphrases are ASCII", file=sys.stderr)
+        return 2
+    write_key(args.file, key)
     print(f"quadpath keygen: wrote {args.file} (mode 0600); pass it as --signing-key to quadpath up/fly")
     return 0
 
