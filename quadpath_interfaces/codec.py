@@ -236,6 +236,27 @@ def decode_frame(frame) -> Record | None:
     return cls.unpack(frame)
 
 
+SIGNED_FLAG = mavlink.MAVLINK_IFLAG_SIGNED
+SIGNATURE_BLOCK_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
+
+
+def decode_signed_frame(frame) -> Record | None:
+    """``decode_frame`` for a signed frame (its signature is the caller's to check): a fast-path
+    message, or None.  Raises ValueError on a bad CRC.  The record keeps the whole frame as its buffer."""
+    if len(frame) < HEADER_LEN + 2 + SIGNATURE_BLOCK_LEN or frame[0] != MAGIC_V2 or frame[2] != SIGNED_FLAG:
+        return None
+    cls = RECORDS.get(frame[7] | frame[8] << 8 | frame[9] << 16)
+    end = HEADER_LEN + frame[1] + 2
+    if cls is None or len(frame) != end + SIGNATURE_BLOCK_LEN:
+        return None
+    crc = mcrf4xx(cls._extra_byte, mcrf4xx(memoryview(frame)[1:end - 2]))
+    if crc != frame[end - 2] | frame[end - 1] << 8:
+        raise ValueError(f"bad CRC in {cls.msgname}")
+    rec = cls.unpack(frame[:end])
+    rec._msgbuf = frame
+    return rec
+
+
 # The hot messages by name, for the programs: build like pymavlink (same arguments).
 HilSensor = record_for(mavlink.MAVLink_hil_sensor_message)
 HilGps = record_for(mavlink.MAVLink_hil_gps_message)

@@ -16,7 +16,7 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from quadpath_interfaces.codec import Record, decode_frame
+from quadpath_interfaces.codec import Record, decode_frame, decode_signed_frame
 from quadpath_interfaces.signing import LinkSigning, Rejection, RejectionHook, frame_message_id
 
 os.environ.setdefault("MAVLINK20", "1")  # pymavlink.mavutil, where a program uses it, speaks MAVLink 2 too
@@ -234,6 +234,8 @@ class UdpEndpoint:
         for frame in frames:
             try:
                 msg = decode_frame(frame)  # streaming messages, unsigned: no pymavlink objects
+                if msg is None and signing is not None:
+                    msg = decode_signed_frame(frame)  # the same for signed ones (checked below)
                 if msg is None:
                     msg = decode(bytearray(frame))
             except Exception:  # noqa: BLE001 - a bad CRC or length (MAVError), or pymavlink failing on odd input

@@ -150,6 +150,25 @@ def test_a_forged_frame_cannot_lock_a_stream_out():
     assert policy.check(command_frame(sender)) is None
 
 
+def test_signed_streaming_messages_decode_on_the_fast_path_as_pymavlink_decodes_them():
+    from quadpath_interfaces.codec import decode_frame, decode_signed_frame
+
+    sender = pymavlink_sender(KEY)
+    msg = M.MAVLink_odometry_message(123456, 1, 8, 1.0, 2.0, -3.0, [1, 0, 0, 0], 0.1, 0.2, 0.3, 0.01, 0.02, 0.03,
+                                     [0.5] + [0] * 20, [0.25] + [0] * 20, 0, 0, 0)
+    frame = msg.pack(sender)
+    fast = decode_signed_frame(frame)
+    reference = M.MAVLink(None).decode(bytearray(frame))
+    assert fast is not None and fast == reference and fast.get_msgbuf() == frame
+    assert decode_frame(frame) is None  # the unsigned fast path leaves signed frames alone
+    assert decode_signed_frame(msg.pack(pymavlink_sender(None))) is None
+    assert decode_signed_frame(command_frame(sender)) is None  # not a streaming message: pymavlink's
+    broken = bytearray(frame)
+    broken[12] ^= 0x01
+    with pytest.raises(ValueError, match="CRC"):
+        decode_signed_frame(bytes(broken))
+
+
 # --- the endpoint --------------------------------------------------------------------------------------
 @pytest.fixture
 def endpoints():
