@@ -171,7 +171,8 @@ class SigningClock:
         return self.last
 
     def observe(self, timestamp: int) -> None:
-        self.last = max(self.last, timestamp)
+        if timestamp < TIMESTAMP_LIMIT:  # a key's uint64 beyond the wire's 48 bits would wrap what we sign
+            self.last = max(self.last, timestamp)
 
 
 class Rejection(enum.Enum):

@@ -109,6 +109,8 @@ def test_the_clock_never_repeats_and_follows_good_signatures():
     assert clock.stamp() == first + 1
     clock.observe(first + 1000)
     assert clock.stamp() == first + 1001
+    clock.observe(1 << 60)  # a SETUP_SIGNING's uint64 beyond the wire's 48 bits is not followed
+    assert clock.stamp() == first + 1002
 
 
 # --- the policy ---------------------------------------------------------------------------------------
@@ -222,6 +224,17 @@ def test_our_signed_frames_are_pymavlinks_and_pymavlink_reads_them(endpoints):
         assert reader.mav.signing.goodsig_count >= 2 and reader.mav.signing.badsig_count == 0
     finally:
         reader.close()
+
+
+def test_the_lockstep_client_signs_with_a_key_file(tmp_path):
+    from guidance.api import LockstepClient
+
+    S.write_key(tmp_path / "k.key", KEY)
+    with LockstepClient("udpin://127.0.0.1:0", signing_key=tmp_path / "k.key") as client:
+        signing = client.link.endpoint.signing
+        assert signing.secret == KEY.secret and signing.link_id == S.LINK_ID_GUIDANCE
+    with pytest.raises(ValueError, match="no signing key"):
+        LockstepClient("udpin://127.0.0.1:0", signing_key=tmp_path / "absent.key")
 
 
 # --- the autopilot's SETUP_SIGNING rules ------------------------------------------------------------------
