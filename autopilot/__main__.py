@@ -69,6 +69,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="wall seconds to wait for a lockstep answer before dropping the client")
     ap.add_argument("--ground-truth-hz", type=float, default=10.0,
                     help="rate to ask of the simulator's HIL_STATE_QUATERNION (0 = off)")
+    ap.add_argument("--realtime-sim", action="store_true",
+                    help="the simulator paces itself to the wall clock: silent for QP_SIM_LOSS_T, it is lost "
+                         "(in lockstep, the default, simulated time just stands still)")
     ap.add_argument("--vehicle", default=DEFAULT_VEHICLE, help="name in the zenoh keys")
     ap.add_argument("--zenoh-connect", action="append", default=None, help="zenoh endpoint(s) to connect to")
     ap.add_argument("--no-zenoh", action="store_true")
@@ -122,7 +125,7 @@ def main(argv=None) -> int:
     fc = FlightController(airframe, params, args.home, hil, links, args.system_id,
                           lockstep_wait_s=args.lockstep_wait_client, lockstep_timeout_s=args.lockstep_timeout,
                           ground_truth_hz=args.ground_truth_hz, session=session, vehicle=args.vehicle,
-                          spin_s=args.spin_us * 1e-6)
+                          spin_s=args.spin_us * 1e-6, realtime_sim=args.realtime_sim)
 
     def stop(signum, _frame):
         log.info("signal %d: stopping", signum)

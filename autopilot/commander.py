@@ -112,6 +112,7 @@ class Commander:
         self._took_off = False
         self._rtl_phase: RtlPhase | None = None
         self.reset_controllers = False  # read and cleared by the flight controller
+        self.sensors_ok: Callable[[], bool] = lambda: True  # the flight controller's simulator watch
 
     # --- commands -------------------------------------------------------------------------------
     def arm(self, t: float, est: Estimate | None, force: bool = False) -> int:
@@ -121,6 +122,9 @@ class Commander:
             self.notify(CRITICAL, "Arming denied: no state estimate")
             return DENIED
         if not force:
+            if not self.sensors_ok():
+                self.notify(CRITICAL, "Arming denied: sensors lost (simulator)")
+                return DENIED
             if not self.landed:
                 self.notify(CRITICAL, "Arming denied: not landed")
                 return DENIED

@@ -34,6 +34,7 @@ from autopilot.mission_transfer import MissionTransfer
 from autopilot.mixer import ThrustTorqueAllocator
 from autopilot.params import ParamProtocol, ParamStore
 from autopilot.setpoints import SetpointRejected, decode_actuator_target, decode_position_target
+from autopilot.simulator_watch import SimulatorWatch
 from autopilot.snapshot import VehicleSnapshot
 from autopilot.telemetry import OnDemand, Telemetry, heartbeat, odometry_message
 from quadpath_interfaces.airframe import Airframe
@@ -61,7 +62,8 @@ ACTIVITIES = ("wait_simulator", "wait_guidance", "receive", "control", "sample",
 class FlightController:
     def __init__(self, airframe: Airframe, params: ParamStore, home: Home, hil: UdpEndpoint, links: list[Link],
                  system_id: int = 1, lockstep_wait_s: float = 0.0, lockstep_timeout_s: float = 2.0,
-                 ground_truth_hz: float = 10.0, session=None, vehicle: str = "quad", spin_s: float = 0.0):
+                 ground_truth_hz: float = 10.0, session=None, vehicle: str = "quad", spin_s: float = 0.0,
+                 realtime_sim: bool = False):
         self.airframe = airframe
         self.params = params
         self.home = home
@@ -76,6 +78,8 @@ class FlightController:
         self.estimator = GroundTruthEstimator(airframe.gravity)
         self.estimate = None
         self.commander = Commander(params, self.notify)
+        self.sim_watch = SimulatorWatch(params, self.notify, realtime_sim)
+        self.commander.sensors_ok = lambda: self.sim_watch.sensors_ok
         self.cascade = Table3Cascade(params, airframe)
         self.allocator = ThrustTorqueAllocator(airframe)
         self.battery = Battery()
@@ -134,7 +138,7 @@ class FlightController:
         """The vehicle now, for telemetry."""
         return VehicleSnapshot(self.time_us, self.estimate, self.commander.view(), tuple(self.motor_percent),
                                self.cascade_target, self.cascade.last, self.battery.reading(),
-                               self.mission.view(), self.home, self.load_percent)
+                               self.mission.view(), self.home, self.load_percent, self.sim_watch.sensors_ok)
 
     def _item_reached(self, seq: int) -> None:
         for link in self.links:
@@ -253,6 +257,7 @@ class FlightController:
         if kind == "ODOMETRY":
             self.estimator.on_odometry(msg)
         elif kind == "HIL_SENSOR":
+            self.sim_watch.heard(time.perf_counter())
             if self.last_tick_us is not None and msg.time_usec <= self.last_tick_us:
                 if msg.time_usec == self.last_tick_us and self._last_actuators is not None:
                     self.hil.send(self._last_actuators)  # the simulator missed our answer
@@ -388,18 +393,28 @@ class FlightController:
             if self._ready_for_tick():
                 self.tick()
             self.mission_transfer.poll()
-            self._wall_heartbeat()
+            self._watch_simulator()
             costs.mark("status")
 
-    def _wall_heartbeat(self) -> None:
-        """While simulated time stands still, heartbeats keep the links alive on wall time."""
+    def _watch_simulator(self) -> None:
+        """While simulated time stands still, heartbeats (and SYS_STATUS where it streams) keep the
+        links alive on wall time; a lost simulator is told at once."""
         now = time.perf_counter()
+        if self.sim_watch.poll(now, self.pending_tick is not None, self._last_tick_wall):
+            self._send_wall_status()
+            self._last_wall_heartbeat = now
         if now - self._last_tick_wall < STALLED_HEARTBEAT_S or now - self._last_wall_heartbeat < 1.0:
             return
         self._last_wall_heartbeat = now
-        hb = heartbeat(self.commander)
+        self._send_wall_status()
+
+    def _send_wall_status(self) -> None:
+        hb = heartbeat(self.commander, self.sim_watch.sensors_ok)
+        status = self.on_demand.build(M.MAVLINK_MSG_ID_SYS_STATUS)
         for link in self.links:
             link.endpoint.send(hb)
+            if link.interval_us(M.MAVLINK_MSG_ID_SYS_STATUS) > 0:
+                link.endpoint.send(status)
         self.hil.send(hb)
 
 

@@ -84,6 +84,8 @@ def flight_params(hover_percent: float, system_id: int) -> list[ParamSpec]:
                   doc="disarm this long after landing, s (-1: never)"),
         ParamSpec("COM_DISARM_PRFLT", 10.0, minimum=-1.0, maximum=60.0,
                   doc="disarm if armed on the ground without taking off this long, s (-1: never)"),
+        ParamSpec("QP_SIM_LOSS_T", 0.5, minimum=0.1, maximum=60.0,
+                  doc="real-time simulator: no HIL_SENSOR this long (wall s) and its sensors are lost"),
         ParamSpec("QP_LINK_LAT_MS", 0.0, minimum=0.0, maximum=1000.0,
                   doc="lockstep link latency: a setpoint takes effect this many simulated ms after its sample"),
         ParamSpec("MAV_SYS_ID", float(system_id), INT32, 1, 254, "MAVLink system id", read_only=True),

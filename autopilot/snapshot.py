@@ -31,6 +31,7 @@ class VehicleSnapshot(NamedTuple):
     mission: MissionView
     home: Home
     load_percent: float
+    sensors_ok: bool = True  # False while a real-time simulator is lost (autopilot.simulator_watch)
 
     @property
     def time_ms(self) -> int:
@@ -38,4 +39,4 @@ class VehicleSnapshot(NamedTuple):
 
     @property
     def prearm_ok(self) -> bool:
-        return self.estimate is not None and (self.commander.landed or self.commander.armed)
+        return self.estimate is not None and self.sensors_ok and (self.commander.landed or self.commander.armed)

@@ -60,16 +60,20 @@ def base_mode(commander: ModeState) -> int:
     return base
 
 
-def system_status(commander: ModeState) -> int:
-    """MAV_STATE as PX4: ACTIVE when armed (CRITICAL in a failsafe), STANDBY when disarmed."""
+def system_status(commander: ModeState, sensors_ok: bool = True) -> int:
+    """MAV_STATE as PX4: ACTIVE when armed (CRITICAL in a failsafe), STANDBY when disarmed;
+    CRITICAL whenever the sensors are lost."""
+    if not sensors_ok:
+        return M.MAV_STATE_CRITICAL
     if commander.armed:
         return M.MAV_STATE_CRITICAL if commander.failsafe else M.MAV_STATE_ACTIVE
     return M.MAV_STATE_STANDBY
 
 
-def heartbeat(commander: ModeState):
+def heartbeat(commander: ModeState, sensors_ok: bool = True):
     return F.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base_mode(commander),
-                                       int(commander.mode.value), system_status(commander), MAVLINK_VERSION)
+                                       int(commander.mode.value), system_status(commander, sensors_ok),
+                                       MAVLINK_VERSION)
 
 
 class Telemetry:
@@ -78,7 +82,7 @@ class Telemetry:
 
     def __init__(self, system_id: int):
         self.builders: dict[int, Callable[[VehicleSnapshot], object]] = {
-            M.MAVLINK_MSG_ID_HEARTBEAT: lambda v: heartbeat(v.commander),
+            M.MAVLINK_MSG_ID_HEARTBEAT: lambda v: heartbeat(v.commander, v.sensors_ok),
             M.MAVLINK_MSG_ID_SYS_STATUS: sys_status,
             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: extended_sys_state,
             M.MAVLINK_MSG_ID_ATTITUDE: attitude,
@@ -121,7 +125,7 @@ class OnDemand:
 
 # --- the builders -------------------------------------------------------------------------------
 def sys_status(v: VehicleSnapshot):
-    health = SENSORS | (PREARM if v.prearm_ok else 0) if v.estimate is not None else 0
+    health = SENSORS | (PREARM if v.prearm_ok else 0) if v.estimate is not None and v.sensors_ok else 0
     b = v.battery
     return F.MAVLink_sys_status_message(SENSORS, SENSORS, health, int(v.load_percent * 10),
                                         int(b.voltage * 1000), int(b.current * 100), int(b.remaining_percent),

@@ -4,6 +4,10 @@ The autopilot connects by sending a HEARTBEAT.  Each HIL step the simulator send
 messages (HIL_SENSOR last), waits for HIL_ACTUATOR_CONTROLS with the same time_usec, records the
 truth, and steps the physics — the PX4 lockstep contract (DESIGN §5).  In real-time mode it also
 paces the steps to the wall clock (× a speed factor).  Nothing else advances simulated time.
+
+An autopilot that stops answering stops the simulation where it is: the step waits (its sensors sent
+again every ``reply_timeout_s``), the truth log is flushed to its last step, and SIGTERM ends the
+process cleanly (exit 0) with the log closed and the summary written.
 """
 
 from __future__ import annotations
@@ -131,6 +135,8 @@ class HilServer:
         while not self.finished:
             reply = self._service(timeout=self.reply_timeout, want_actuators_for=sim.t_us)
             if reply is not None:
+                if warned:
+                    log.info("the autopilot answers again (t=%.3f s)", sim.t)
                 if self.stats.started_wall is None:
                     self.stats.started_wall = time.perf_counter()
                     costs.restart()  # the run starts at the autopilot's first answer
@@ -139,8 +145,10 @@ class HilServer:
                 self._track_arming(armed)
                 return obs
             if time.perf_counter() - sent >= self.reply_timeout:
-                if not warned:
-                    log.warning("no HIL_ACTUATOR_CONTROLS for t=%.3f s: autopilot not answering", sim.t)
+                if not warned:  # autopilot lost: time stops here, the log holds every step taken
+                    self.recorder.flush()
+                    log.warning("no HIL_ACTUATOR_CONTROLS for t=%.3f s: autopilot not answering; stepping stopped, "
+                                "truth log complete to its last step (%d rows)", sim.t, self.recorder.rows)
                     warned = True
                 self.stats.resends += 1
                 link.send_frames(frames)  # the autopilot may have restarted or dropped a datagram

@@ -51,6 +51,14 @@ class TruthRecorder:
         self._batch = array("d")
         self._batch_until = None
 
+    def flush(self) -> None:
+        """Everything recorded so far to the log file and the stream, now (the autopilot went silent:
+        the log must be readable to its last step whatever happens to this process next)."""
+        if self.writer is not None:
+            self.writer.flush()
+        if self.publisher is not None:
+            self.publish_pending()
+
     def rotate(self, log_path: Path | None, header_update: dict | None = None) -> None:
         """Close the current log and start another (a campaign's next run)."""
         self.close()

@@ -166,6 +166,8 @@ def cmd_fly(args) -> int:
     except RuntimeError as exc:  # the stack refused the set-up (e.g. the mission upload)
         print(f"quadpath fly: error: {exc}", file=sys.stderr)
         return 1
+    if metrics.get("casualty_report"):
+        print(f"quadpath fly: {metrics['casualty_report']}", file=sys.stderr)
     print(format_metrics(metrics))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -305,13 +307,14 @@ def cmd_up(args) -> int:
     stopping = []
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
     with Stack(args.out, ports) as stack:
-        sitl = stack.start_sitl("--spawn", args.spawn, "--wind", args.wind, "--seed", str(args.seed),
-                                "--airframe", args.airframe, *mode)
+        stack.start_sitl("--spawn", args.spawn, "--wind", args.wind, "--seed", str(args.seed),
+                         "--airframe", args.airframe, *mode)
         extra = [a for e in args.endpoint for a in ("--endpoint", e)]
-        ap = stack.start_autopilot("--airframe", args.airframe, "--tlog", str(args.out / "gcs.tlog"), *extra)
+        stack.start_autopilot("--airframe", args.airframe, "--tlog", str(args.out / "gcs.tlog"), *extra)
         time.sleep(0.5)
-        if not (sitl.running() and ap.running()):
-            print("quadpath up: the stack did not start:\n" + sitl.tail() + "\n" + ap.tail(), file=sys.stderr)
+        if (dead := stack.casualty()) is not None:
+            print("quadpath up: the stack did not start: " + stack.stop_after_casualty(dead, grace_s=0.0),
+                  file=sys.stderr)
             return 1
         print(f"quadpath up: {'lockstep' if args.lockstep else f'real time ×{args.speed:g}'}, logs in {args.out}")
         print(f"  GCS  (QGroundControl, MAVProxy)  udp 127.0.0.1:{gcs_remote}   (autopilot binds {gcs_bind})")
@@ -320,15 +323,20 @@ def cmd_up(args) -> int:
             print(f"  extra                             udp {e}")
         print(f"  zenoh truth + sim control         tcp/127.0.0.1:{args.zenoh_port}  quadpath/quad/...")
         print(f"  GCS link telemetry log            {args.out / 'gcs.tlog'}  (mavlogdump.py reads it)")
+        print("  processes                         " + ", ".join(
+            f"{name} pid {proc.pid}" for name, proc in stack.processes.items()))
         print("  Ctrl-C stops", flush=True)
+        dead = None
         try:
-            while not stopping and sitl.running() and ap.running():
+            while not stopping and (dead := stack.casualty()) is None:
                 time.sleep(0.2)
-        except KeyboardInterrupt:
-            pass
+        except KeyboardInterrupt:  # Ctrl-C: a clean stop of everything, as SIGTERM
+            dead = None
+        if dead is not None:
+            print("quadpath up: " + stack.stop_after_casualty(dead), file=sys.stderr)
+            return 1
     print("quadpath up: stopped")
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -90,12 +90,14 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
     wall_limit = cfg.wall_timeout_s or (max(900.0, 3.0 * expected) if cfg.lockstep else expected / cfg.speed * 2 + 60)
     t0 = time.perf_counter()
     guidance_rc = None
+    casualty_report = None
     with Stack(run_dir, ports) as stack:
-        stack.start_sitl("--spawn", f"{north},{east},{down}", "--spawn-yaw-deg", str(yaw_deg),
-                         "--airframe", cfg.airframe, "--wind", cfg.wind, "--seed", str(cfg.seed),
-                         "--truth-log", str(truth), "--summary", str(summary),
-                         "--end-after-disarm", "1.0", "--max-sim-time", str(max_sim),
-                         "--spin-us", str(cfg.spin_us), *mode)
+        sitl = stack.start_sitl("--spawn", f"{north},{east},{down}", "--spawn-yaw-deg", str(yaw_deg),
+                                "--airframe", cfg.airframe, "--wind", cfg.wind, "--seed", str(cfg.seed),
+                                "--truth-log", str(truth), "--summary", str(summary),
+                                "--end-after-disarm", "1.0", "--max-sim-time", str(max_sim),
+                                "--spin-us", str(cfg.spin_us), *mode)
+        sitl.run_ends = frozenset({0})  # it ends the run by itself after the disarm or at its time limit
         ap_args = ["--airframe", cfg.airframe, "--param", f"QP_LINK_LAT_MS={cfg.latency_ms}", "--spin-us",
                    str(cfg.spin_us),
                    "--tlog", str(run_dir / "gcs.tlog"), "--summary", str(ap_summary)]
@@ -119,28 +121,34 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
         for key, value in cfg.path_set.items():
             g_args += ["--path-set", f"{key}={_text(value)}"]
         guidance = stack.start_guidance(*g_args)
+        guidance.run_ends = frozenset({0, 1})  # its flight is over: flown (0) or failed and told why (1)
         watcher = ProgressWatcher(stack, progress) if progress else None
         try:
             while guidance.running():
+                if (dead := stack.casualty()) is not None:
+                    casualty_report = stack.stop_after_casualty(dead)
+                    break
                 if time.perf_counter() - t0 > wall_limit:
                     log.error("flight exceeded %.0f s of wall time; stopping", wall_limit)
                     break
-                if not stack.processes["sitl"].running() or not stack.processes["autopilot"].running():
+                if not sitl.running():
                     # the simulator ends the run 1 s (simulated) after the disarm, which a guidance that
                     # watched a failsafe land may see only just before: give it the time to exit
                     if guidance.wait(GUIDANCE_GRACE_S) is None:
-                        log.error("a process of the stack stopped during the flight")
+                        log.error("the simulator ended the run; the guidance did not")
                     break
                 if watcher:
                     watcher.poll()
                 guidance.wait(0.2)
+            if casualty_report is None and (dead := stack.casualty()) is not None:  # at the very end
+                casualty_report = stack.stop_after_casualty(dead)
             guidance_rc = guidance.wait(0.0)
-            stack.processes["sitl"].wait(10.0)  # it ends the log 1 s (simulated) after the disarm
+            sitl.wait(10.0)  # it ends the log 1 s (simulated) after the disarm
         finally:
             if watcher:
                 watcher.close()
     wall = time.perf_counter() - t0
-    if guidance_rc != 0:
+    if guidance_rc != 0 and casualty_report is None:
         log.error("guidance exited with %s:\n%s", guidance_rc, (run_dir / "guidance.log").read_text()[-2000:]
                   if (run_dir / "guidance.log").exists() else "")
     if not truth.exists() or not record.exists():
@@ -150,6 +158,8 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
         metrics = flight_metrics(truth, record, summary, wall, cfg.seed,
                                  extra={"link_latency_ms": cfg.latency_ms, "run_dir": str(run_dir),
                                         "guidance_exit_code": guidance_rc})
+    if casualty_report is not None:  # a process of the stack stopped under the flight: it failed, and says how
+        metrics.update(completed=False, failure=casualty_report.splitlines()[0], casualty_report=casualty_report)
     (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics
 

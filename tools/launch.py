@@ -3,6 +3,12 @@
 Every process is started by PID in its own session, its output to ``<run dir>/<name>.log``, and is
 always stopped the same way: SIGTERM, a bounded wait, then SIGKILL.  ``Stack`` is a context manager,
 so a failure or a Ctrl-C in the launcher still stops everything it started.
+
+A launcher watches its processes: ``Stack.casualty()`` is the first one that stopped when it should
+not have (each process declares the exit statuses that are its own end of a run), and
+``stop_after_casualty`` lets the others react for a moment (the autopilot tells of a lost simulator,
+the simulator of a silent autopilot), stops them in order and returns the report a user reads: who
+stopped, how, the end of its log, what the others said meanwhile and how they stopped.
 """
 
 from __future__ import annotations
@@ -28,6 +34,10 @@ log = logging.getLogger(__name__)
 _handed_out: set[int] = set()
 #: BLAS / OpenMP pools off in the programs: small scipy solves ran ~10× slower with them on 2 busy cores
 SINGLE_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+#: wall s the survivors of a casualty run on before teardown: the autopilot's QP_SIM_LOSS_T (0.5 s) and
+#: the simulator's 1 s reply timeout, plus a margin, so their own reactions are in their logs
+REACTION_GRACE_S = 2.0
+CASUALTY_LOG_LINES = 10  # lines of the stopped process's log in the report
 
 
 def free_port(kind: int = socket.SOCK_DGRAM) -> int:
@@ -68,12 +78,27 @@ class StackPorts:
         return f"tcp/{LOOPBACK}:{self.zenoh}"
 
 
+def exit_status(returncode: int | None) -> str:
+    """A return code as a user reads it: "exit 0", "exit 2", "killed by SIGKILL"."""
+    if returncode is None:
+        return "running"
+    if returncode < 0:
+        try:
+            return f"killed by {signal.Signals(-returncode).name}"
+        except ValueError:
+            return f"killed by signal {-returncode}"
+    return f"exit {returncode}"
+
+
 @dataclass
 class Process:
     name: str
     popen: subprocess.Popen
     log_path: Path
     started: float = field(default_factory=time.perf_counter)
+    #: exit statuses that are this process's own end of a run (the simulator's time limit, a guidance
+    #: whose flight is over); any other exit, and any exit at all if empty, is a casualty
+    run_ends: frozenset[int] = frozenset()
 
     @property
     def pid(self) -> int:
@@ -81,6 +106,10 @@ class Process:
 
     def running(self) -> bool:
         return self.popen.poll() is None
+
+    def failed(self) -> bool:
+        """Stopped, and not as its run's own end."""
+        return not self.running() and self.popen.returncode not in self.run_ends
 
     def wait(self, timeout: float | None) -> int | None:
         try:
@@ -110,6 +139,21 @@ class Process:
         except OSError:
             return ""
 
+    def log_size(self) -> int:
+        try:
+            return self.log_path.stat().st_size
+        except OSError:
+            return 0
+
+    def log_since(self, offset: int, lines: int) -> list[str]:
+        """The last ``lines`` lines written to the log after byte ``offset``."""
+        try:
+            with open(self.log_path, "rb") as fh:
+                fh.seek(offset)
+                return fh.read().decode(errors="replace").splitlines()[-lines:]
+        except OSError:
+            return []
+
 
 class Stack:
     """The programs of one run, started on ``ports`` with their logs in ``run_dir``."""
@@ -122,6 +166,7 @@ class Stack:
         self.vehicle = vehicle
         self.log_level = log_level
         self.processes: dict[str, Process] = {}
+        self.realtime = False  # the simulator paces itself to the wall clock (start_sitl --realtime)
 
     def __enter__(self) -> Self:
         return self
@@ -140,19 +185,24 @@ class Stack:
                                      env=env, start_new_session=True)
         proc = Process(name, popen, log_path)
         self.processes[name] = proc
-        log.debug("started %s (pid %d): %s", name, proc.pid, " ".join(cmd))
+        log.info("started %s (pid %d)", name, proc.pid)
+        log.debug("%s: %s", name, " ".join(cmd))
         return proc
 
     def start_sitl(self, *extra: str) -> Process:
         p = self.ports
+        self.realtime = "--realtime" in extra
         return self.start("sitl", "sitl", ["--port", str(p.sim), "--vehicle", self.vehicle,
                                            "--zenoh-listen", p.zenoh_endpoint, *extra])
 
     def start_autopilot(self, *extra: str) -> Process:
+        """The autopilot, told how the simulator is paced: in real time a silent simulator is lost
+        (QP_SIM_LOSS_T), in lockstep simulated time just stands still."""
         p = self.ports
+        pacing = ["--realtime-sim"] if self.realtime else []
         return self.start("autopilot", "autopilot", [
             "--sim-port", str(p.sim), "--gcs", f"{p.gcs_bind}:{p.gcs_remote}", "--api", f"{p.api_bind}:{p.api_remote}",
-            "--vehicle", self.vehicle, "--zenoh-connect", p.zenoh_endpoint, *extra])
+            "--vehicle", self.vehicle, "--zenoh-connect", p.zenoh_endpoint, *pacing, *extra])
 
     def start_guidance(self, *extra: str) -> Process:
         p = self.ports
@@ -169,3 +219,29 @@ class Stack:
         order = [n for n in ("guidance", "autopilot", "sitl") if n in self.processes]
         order += [n for n in self.processes if n not in order]
         return {name: self.processes[name].stop(grace_s) for name in order}
+
+    def casualty(self) -> Process | None:
+        """The first process, in start order, that stopped when it should not have."""
+        return next((proc for proc in self.processes.values() if proc.failed()), None)
+
+    def stop_after_casualty(self, dead: Process, grace_s: float = REACTION_GRACE_S) -> str:
+        """Let the others run ``grace_s`` wall seconds so their reaction reaches their logs, stop
+        them in order, and return the report: who stopped and how, its log's last lines, what each
+        other process logged meanwhile, how each was stopped."""
+        survivors = [proc for proc in self.processes.values() if proc is not dead and proc.running()]
+        offsets = {proc.name: proc.log_size() for proc in survivors}
+        lines = [f"{dead.name} (pid {dead.pid}) stopped unexpectedly: {exit_status(dead.popen.returncode)}",
+                 f"  its log ({dead.log_path}) ends:"]
+        lines += [f"    {line}" for line in dead.tail(CASUALTY_LOG_LINES).splitlines()] or ["    (empty)"]
+        deadline = time.perf_counter() + grace_s
+        while survivors and time.perf_counter() < deadline and any(proc.running() for proc in survivors):
+            time.sleep(0.1)
+        for proc in survivors:
+            said = proc.log_since(offsets[proc.name], CASUALTY_LOG_LINES)
+            if said:
+                lines.append(f"  {proc.name} meanwhile:")
+                lines += [f"    {line}" for line in said]
+        stopped = self.stop_all()
+        lines.append("  then stopped: " + ", ".join(
+            f"{name} ({exit_status(rc)})" for name, rc in stopped.items() if name != dead.name))
+        return "\n".join(lines)
