@@ -101,8 +101,13 @@ def main(argv=None) -> int:
     if not args.no_zenoh:
         session = open_session(connect=args.zenoh_connect or [DEFAULT_ENDPOINT])
     stopping: list = []
-    signal.signal(signal.SIGTERM, lambda signum, _f: stopping.append(signum))
-    signal.signal(signal.SIGINT, lambda signum, _f: stopping.append(signum))
+
+    def stop(signum, _frame):
+        stopping.append(signum)
+        link.stop_waiting = True  # a wait for the autopilot's next sample (it may be gone) ends now
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
     if args.serve:
         return serve(args, link, session, airframe)
     try:

@@ -36,6 +36,7 @@ M = mavlink
 #: type masks (a set bit = ignore), compat facts §5
 #: what the guidance's flight loop spends its wall time on, per answered sample
 ACTIVITIES = ("wait", "receive", "follow", "send", "status")
+STOP_POLL_S = 0.2  # wall s: how soon a wait for a sample sees a stop (SIGTERM)
 MASK_VELOCITY_XY_ALTITUDE_YAW = 2531  # vx, vy, z, yaw
 MASK_POSITION_YAW = 2552  # x, y, z, yaw
 
@@ -83,6 +84,7 @@ class OffboardLink:
         self.status = VehicleStatus()
         self.airframe = airframe
         self.lockstep = False
+        self.stop_waiting = False  # set by a signal handler: a wait for a sample ends within STOP_POLL_S
         self._inbox: deque = deque()
         self.costs = TickCosts(ACTIVITIES)  # wall time per activity of the flight loop, for quadpath bench
         self._last_heartbeat_t = -math.inf
@@ -186,7 +188,8 @@ class OffboardLink:
         """The next ODOMETRY sample as a state (wall-time bound: the autopilot may be gone)."""
         state = self.try_sample(timeout_s)
         if state is None:
-            raise LinkLost(f"no telemetry for {timeout_s} s")
+            raise LinkLost("stopped while waiting for telemetry" if self.stop_waiting
+                           else f"no telemetry for {timeout_s} s")
         return state
 
     def try_sample(self, timeout_s: float) -> VehicleState | None:
@@ -201,9 +204,10 @@ class OffboardLink:
                         sample = self._apply_until_sample()
                 return state_from_odometry(sample)
             remaining = deadline - time.perf_counter()
-            if remaining <= 0:
+            if remaining <= 0 or self.stop_waiting:
                 return None
-            ready = select.select([self.endpoint.sock], [], [], remaining)[0]
+            # in slices: select resumes its wait after a signal handler (PEP 475), so a stop must be looked at
+            ready = select.select([self.endpoint.sock], [], [], min(remaining, STOP_POLL_S))[0]
             self.costs.mark("wait")
             if ready:
                 self._read()

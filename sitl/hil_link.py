@@ -6,8 +6,9 @@ truth, and steps the physics — the PX4 lockstep contract (DESIGN §5).  In rea
 paces the steps to the wall clock (× a speed factor).  Nothing else advances simulated time.
 
 An autopilot that stops answering stops the simulation where it is: the step waits (its sensors sent
-again every ``reply_timeout_s``), the truth log is flushed to its last step, and SIGTERM ends the
-process cleanly (exit 0) with the log closed and the summary written.
+again every ``reply_timeout_s``).  One that still heartbeats is holding time; one silent for
+AUTOPILOT_LOSS_S is lost: the truth log is flushed to its last step, and SIGTERM ends the process
+cleanly (exit 0) with the log closed and the summary written.
 """
 
 from __future__ import annotations
@@ -27,6 +28,10 @@ from sitl.simulation import Simulation
 log = logging.getLogger(__name__)
 
 ARMED_FLAG = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+#: wall s with nothing at all from the autopilot (no answer, no heartbeat) before it counts as lost: an
+#: autopilot holding time (for its lockstep client) still heartbeats once a wall second
+AUTOPILOT_LOSS_S = 1.5
+LOSS_CHECK_S = 0.25  # wall s between looks at the silence while a step waits
 #: what one HIL step's wall time is spent on (``quadpath bench`` prints them per tick)
 ACTIVITIES = ("physics", "sensors", "encode", "send", "wait", "receive", "truth", "control_plane")
 
@@ -84,6 +89,8 @@ class HilServer:
         self._was_armed = False
         self._disarmed_at: float | None = None
         self._autopilot_seen = False
+        self._heard_wall = 0.0  # the last datagram from the autopilot (wall clock)
+        self._heartbeat_wall = 0.0  # its last HEARTBEAT
         self.finished = False
 
     # --- the loop -------------------------------------------------------------------------------
@@ -128,14 +135,14 @@ class HilServer:
         costs.mark("encode")
         link.send_frames(frames)
         costs.mark("send")
-        sent = time.perf_counter()
+        sent = asked = time.perf_counter()
         self.recorder.publish_pending(sim.t)  # while the autopilot computes
         costs.mark("truth")
-        warned = False
+        lost = held = False
         while not self.finished:
-            reply = self._service(timeout=self.reply_timeout, want_actuators_for=sim.t_us)
+            reply = self._service(timeout=min(self.reply_timeout, LOSS_CHECK_S), want_actuators_for=sim.t_us)
             if reply is not None:
-                if warned:
+                if lost:
                     log.info("the autopilot answers again (t=%.3f s)", sim.t)
                 if self.stats.started_wall is None:
                     self.stats.started_wall = time.perf_counter()
@@ -144,15 +151,20 @@ class HilServer:
                 sim.apply_actuators(reply.controls, armed)
                 self._track_arming(armed)
                 return obs
-            if time.perf_counter() - sent >= self.reply_timeout:
-                if not warned:  # autopilot lost: time stops here, the log holds every step taken
-                    self.recorder.flush()
-                    log.warning("no HIL_ACTUATOR_CONTROLS for t=%.3f s: autopilot not answering; stepping stopped, "
-                                "truth log complete to its last step (%d rows)", sim.t, self.recorder.rows)
-                    warned = True
+            now = time.perf_counter()
+            if now - sent >= self.reply_timeout:
                 self.stats.resends += 1
                 link.send_frames(frames)  # the autopilot may have restarted or dropped a datagram
-                sent = time.perf_counter()
+                sent = now
+                if not held and not lost and self._heartbeat_wall > asked:
+                    held = True
+                    log.info("the autopilot holds t=%.3f s (it still sends heartbeats)", sim.t)
+            if not lost and now - max(self._heard_wall, asked) >= AUTOPILOT_LOSS_S:
+                lost = True  # time stops here; the log holds every step taken, whatever happens next
+                self.recorder.flush()
+                log.warning("autopilot lost: nothing from it for %.1f s at t=%.3f s; stepping stopped, "
+                            "truth log complete to its last step (%d rows)", AUTOPILOT_LOSS_S, sim.t,
+                            self.recorder.rows)
 
     def _service(self, timeout: float, want_actuators_for: int | None = None):
         """Read the link and the control plane for at most ``timeout`` s; return a matching reply."""
@@ -169,6 +181,7 @@ class HilServer:
                 readable = select.select([self.link.sock], [], [], slice_s)[0]
             costs.mark("wait")
             if readable:
+                self._heard_wall = time.perf_counter()
                 for msg in self.link.receive():
                     got = self._handle(msg, want_actuators_for)
                     if got is not None:
@@ -185,6 +198,7 @@ class HilServer:
             if want_actuators_for is not None and msg.time_usec == want_actuators_for:
                 return msg
         elif kind == "HEARTBEAT":
+            self._heartbeat_wall = time.perf_counter()
             if not self._autopilot_seen:
                 log.info("autopilot connected (sys %d)", msg.get_srcSystem())
             self._autopilot_seen = True

@@ -35,8 +35,8 @@ _handed_out: set[int] = set()
 #: BLAS / OpenMP pools off in the programs: small scipy solves ran ~10× slower with them on 2 busy cores
 SINGLE_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 #: wall s the survivors of a casualty run on before teardown: the autopilot's QP_SIM_LOSS_T (0.5 s) and
-#: the simulator's 1 s reply timeout, plus a margin, so their own reactions are in their logs
-REACTION_GRACE_S = 2.0
+#: the simulator's AUTOPILOT_LOSS_S (1.5 s), plus a margin, so their own reactions are in their logs
+REACTION_GRACE_S = 2.5
 CASUALTY_LOG_LINES = 10  # lines of the stopped process's log in the report
 
 
