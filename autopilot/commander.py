@@ -40,6 +40,7 @@ LANDED_SPEED = 0.1  # m/s: below this, and on the ground or pushing down, the ve
 LANDED_TIME = 0.5  # s the landed condition must hold
 LIFTOFF_HEIGHT = 0.1  # m above the ground altitude: airborne
 TAKEOFF_REACHED = 0.1  # m from the take-off altitude: take-off done
+MIN_TAKEOFF_QUIET_M = 0.1  # m: a requested take-off altitude this close below the minimum is raised silently (PX4)
 
 
 class LandedState(IntEnum):
@@ -185,14 +186,29 @@ class Commander:
             self.notify(CRITICAL, "Takeoff denied: disarmed")
             return DENIED
         s = est.state
-        target_z = self.params["MIS_TAKEOFF_ALT"] if altitude is None else altitude
-        if not math.isfinite(target_z) or target_z <= s.z - 1e-6 and self.landed:
-            self.notify(CRITICAL, "Takeoff denied: altitude below the vehicle")
-            return DENIED
+        target_z = self._takeoff_altitude(altitude, s.z)
         self._takeoff = (s.x, s.y, target_z, s.psi if yaw is None else yaw)
         self._ramp_z = s.z
         self._switch(FlightMode.TAKEOFF)
         return ACCEPTED
+
+    def _takeoff_altitude(self, requested: float | None, now_z: float) -> float:
+        """As PX4's navigator (v1.14 takeoff.cpp): at least the minimum, MIS_TAKEOFF_ALT above home
+        (told; a request more than 10 cm below it is warned of), and never down from where the vehicle is."""
+        minimum = self.params["MIS_TAKEOFF_ALT"]
+        if requested is None:
+            target = minimum
+            self.notify(INFO, f"Using minimum takeoff altitude: {minimum:.2f} m")
+        elif requested < minimum:
+            target = minimum
+            if requested < minimum - MIN_TAKEOFF_QUIET_M:
+                self.notify(CRITICAL, f"Using minimum takeoff altitude: {minimum:.2f} m")
+        else:
+            target = requested
+        if target < now_z:
+            target = now_z
+            self.notify(CRITICAL, "Already higher than takeoff altitude")
+        return target
 
     def land(self, t: float, est: Estimate | None) -> int:
         if est is None:

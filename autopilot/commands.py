@@ -7,9 +7,15 @@ are also taken from system 0).  NaN parameters mean "default"; an infinite param
 carrying COMMAND_INT's INT32_MAX "unset" marker, or a position or altitude nobody could mean is
 DENIED (DESIGN §9), with a STATUSTEXT where a pilot should know why.
 
-REQUEST_PROTOCOL_VERSION (and REQUEST_MESSAGE for message 300) answer UNSUPPORTED: pymavlink's
-common dialect has no PROTOCOL_VERSION message to send, and quadpath speaks MAVLink 2 only anyway
-(the MAVLINK2 capability bit of AUTOPILOT_VERSION says so).
+Out-of-range but finite arguments are read as PX4 reads them (README, *PX4 command semantics*):
+integer arguments are rounded (a message id, ARM_DISARM's action and force magic), a take-off
+altitude below the minimum is raised to it ("Using minimum takeoff altitude"), any negative message
+interval stops the stream; PX4's refusals are kept (an ARM_DISARM action other than 0 or 1, a
+MISSION_START item beyond the mission, a message nobody can send, HEARTBEAT's interval).
+
+REQUEST_PROTOCOL_VERSION answers UNSUPPORTED (and REQUEST_MESSAGE for message 300 DENIED, as for any
+message we cannot send): pymavlink's common dialect has no PROTOCOL_VERSION message to send, and
+quadpath speaks MAVLink 2 only anyway (the MAVLINK2 capability bit of AUTOPILOT_VERSION says so).
 """
 
 from __future__ import annotations
@@ -72,6 +78,10 @@ class Command(NamedTuple):
 
     def given(self, i: int) -> bool:
         return math.isfinite(self.params[i - 1])
+
+    def integer(self, i: int) -> int:
+        """An integer argument as PX4 reads it: rounded to the nearest (lroundf), not truncated."""
+        return round(self.params[i - 1])
 
 
 class Answer(NamedTuple):
@@ -203,19 +213,22 @@ class CommandHandler:
     # --- flight ---------------------------------------------------------------------------------
     def arm_disarm(self, c: Command) -> Answer:
         now = self.now()
-        force = c.given(2) and int(c.p(2)) == FORCE_ARM_MAGIC
-        if c.p(1) == 1.0:
+        force = c.given(2) and c.integer(2) == FORCE_ARM_MAGIC
+        action = c.integer(1) if c.given(1) else None
+        if action == 1:
             return Answer(self.commander.arm(now.t, now.estimate, force))
-        if c.p(1) == 0.0:
+        if action == 0:
             return Answer(self.commander.disarm(now.t, force))
-        return self._deny("Arming: param1 must be 1 (arm) or 0 (disarm)")
+        return self._deny(f"Unsupported ARM_DISARM param: {c.p(1):.3f}")
 
     def takeoff(self, c: Command) -> Answer:
+        """Below the minimum (MIS_TAKEOFF_ALT above home; MAVProxy's ``takeoff 3`` asks for 3 m AMSL)
+        the commander raises the altitude to it, as PX4's navigator does; only an absurd height is refused."""
         altitude = None  # MIS_TAKEOFF_ALT
         if c.given(7):  # AMSL unless the frame says RELATIVE_ALT (COMMAND_LONG: AMSL, as PX4)
             frame = c.frame if c.frame in GLOBAL_RELATIVE_FRAMES else M.MAV_FRAME_GLOBAL
             altitude = height_above_home(frame, c.p(7), self.home)
-            if not 0.0 < altitude <= MAX_HEIGHT_M:
+            if altitude > MAX_HEIGHT_M:
                 return self._deny(f"Takeoff denied: altitude {altitude:.1f} m above home")
         yaw = flip_yaw(math.radians(c.p(4))) if c.given(4) else None
         now = self.now()
@@ -274,34 +287,43 @@ class CommandHandler:
         return Answer(self.commander.reposition(now.t, now.estimate, x, y, z, yaw))
 
     def mission_start(self, c: Command) -> Answer:
-        if c.given(1) and 0 <= int(c.p(1)) < len(self.mission.items):
-            self.mission.current_seq = int(c.p(1))
+        """p1 the first item (-1 or NaN: the current one); one beyond the mission is DENIED, as PX4."""
+        if c.given(1) and not -1 <= c.integer(1) < len(self.mission.items):
+            return self._deny(f"Mission start denied: no item {c.integer(1)}")
+        if c.given(1) and c.integer(1) >= 0:
+            self.mission.current_seq = c.integer(1)
         now = self.now()
         return Answer(self.commander.set_mode(FlightMode.MISSION, now.t, now.estimate))
 
     # --- messages -------------------------------------------------------------------------------
     def set_message_interval(self, c: Command) -> Answer:
-        """p1 message id, p2 interval µs: -1 stops, 0 restores the link's default (compat facts §7)."""
-        if not (c.given(1) and c.given(2)) or c.p(2) < -1:
+        """p1 message id, p2 interval µs: negative stops (PX4: any negative), 0 or NaN restores the
+        link's default (compat facts §7).  As PX4: HEARTBEAT's rate is not for changing, and a message
+        that is not there FAILS."""
+        if not c.given(1):
             return Answer(DENIED)
-        msg_id = int(c.p(1))
-        if not self.messages.supports(msg_id):
-            return Answer(UNSUPPORTED)
-        c.link.set_interval(msg_id, c.p(2), self.now().time_us)
+        msg_id = c.integer(1)
+        if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT or not self.messages.supports(msg_id):
+            return Answer(FAILED)
+        interval = c.p(2) if c.given(2) else 0.0
+        c.link.set_interval(msg_id, -1.0 if interval < 0 else interval, self.now().time_us)
         return Answer(ACCEPTED)
 
     def get_message_interval(self, c: Command) -> Answer:
         if not c.given(1):
             return Answer(DENIED)
-        msg_id = int(c.p(1))
+        msg_id = c.integer(1)
         # MESSAGE_INTERVAL: 0 = not available here, -1 = available but not streaming
         interval = c.link.interval_us(msg_id) if self.messages.supports(msg_id) else 0
         return Answer(ACCEPTED, (M.MAVLink_message_interval_message(msg_id, interval),))
 
     def request_message(self, c: Command) -> Answer:
+        """As PX4: a message that cannot be sent (not in quadpath, or not in pymavlink's dialect) is DENIED."""
         if not c.given(1):
             return Answer(DENIED)
-        return self._emit(int(c.p(1)))
+        if not self.messages.supports(c.integer(1)):
+            return Answer(DENIED)
+        return self._emit(c.integer(1))
 
     def request_autopilot_capabilities(self, c: Command) -> Answer:
         return self._emit(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)

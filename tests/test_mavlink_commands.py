@@ -54,9 +54,9 @@ def test_commands_on_the_ground(run_dir):
             assert gcs.wait_message(kind) is not None, kind  # ODOMETRY is not streamed on the GCS link
 
         # refused, with the reason PX4 would give
-        assert gcs.result(REQUEST, 300) == UNSUPPORTED  # PROTOCOL_VERSION: not in pymavlink's dialect
-        assert gcs.result(M.MAV_CMD_REQUEST_PROTOCOL_VERSION) == UNSUPPORTED
-        assert gcs.result(REQUEST, 9999) == UNSUPPORTED
+        assert gcs.result(REQUEST, 300) == DENIED  # PROTOCOL_VERSION: not in pymavlink's dialect; PX4 denies
+        assert gcs.result(M.MAV_CMD_REQUEST_PROTOCOL_VERSION) == UNSUPPORTED  # a command quadpath does not implement
+        assert gcs.result(REQUEST, 9999) == DENIED
         assert gcs.result(REQUEST) == DENIED  # which message?
         assert gcs.result(M.MAV_CMD_DO_SET_SERVO, 1, 1500) == UNSUPPORTED
         assert gcs.result(M.MAV_CMD_DO_SET_SERVO, 1, 1500, frame=M.MAV_FRAME_GLOBAL) == UNSUPPORTED
@@ -126,8 +126,8 @@ def test_commands_in_flight(run_dir):
 
         # NAV_TAKEOFF as COMMAND_INT with a relative altitude, then home by NAV_RETURN_TO_LAUNCH
         assert gcs.result(ARM, 1) == ACCEPTED
-        assert gcs.result(TAKEOFF, 0, 0, 0, NAN, 0, 0, 2.0, frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) == ACCEPTED
-        assert gcs.wait_sim(lambda g: abs(g.height - 2.0) < 0.3 and g.custom_mode == FlightMode.LOITER, 15.0)
+        assert gcs.result(TAKEOFF, 0, 0, 0, NAN, 0, 0, 3.5, frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) == ACCEPTED
+        assert gcs.wait_sim(lambda g: abs(g.height - 3.5) < 0.3 and g.custom_mode == FlightMode.LOITER, 15.0)
         assert gcs.result(RTL) == ACCEPTED
         assert gcs.wait_sim(lambda g: not g.armed, 60.0)
         x, y, _ = gcs.position

@@ -130,9 +130,12 @@ def test_message_intervals_change_in_simulated_time(run_dir):
         stamps = [m.time_usec // 1000 for _, m in gcs.record({"ODOMETRY"}, sim_s=WINDOW_S)["ODOMETRY"]]
         assert rate(stamps) == pytest.approx(20.0, rel=0.03)
 
-        assert gcs.result(SET_INTERVAL, 9999, 100000) == M.MAV_RESULT_UNSUPPORTED
+        # as PX4: a message that is not there FAILS, HEARTBEAT's rate is not for changing, any negative stops
+        assert gcs.result(SET_INTERVAL, 9999, 100000) == M.MAV_RESULT_FAILED
         assert interval(9999) == 0  # not available here
-        assert gcs.result(SET_INTERVAL, attitude, -7) == M.MAV_RESULT_DENIED
+        assert gcs.result(SET_INTERVAL, M.MAVLINK_MSG_ID_HEARTBEAT, 100000) == M.MAV_RESULT_FAILED
+        assert gcs.result(SET_INTERVAL, attitude, -7) == ACCEPTED
+        assert interval(attitude) == -1
 
 
 @pytest.mark.integration
