@@ -61,24 +61,25 @@ def test_a_lost_real_time_simulator_clears_health_goes_critical_refuses_arming_a
 
 
 def test_in_lockstep_time_stands_still_and_the_autopilot_says_so_and_still_answers(run_dir):
-    with Stack(run_dir) as stack, sim_control(stack) as sim:
+    with Stack(run_dir) as stack:
         stack.start_sitl()  # lockstep: it steps as fast as the autopilot answers
         stack.start_autopilot()
         gcs = Gcs(stack.ports.gcs_remote)
         try:
-            gcs.connect()
-            sim("pause")
-            assert gcs.wait_message("STATUSTEXT", lambda m: m.text == "Waiting for the simulator (lockstep)",
-                                    wall_s=LOSS_WALL_S)
-            stood_at = sim("status")["t"]
-            beats = [gcs.wait_message("HEARTBEAT", lambda m: m.get_srcComponent() == 1, wall_s=LOSS_WALL_S)
-                     for _ in range(2)]
-            assert all(beats) and all(b.system_status == M.MAV_STATE_STANDBY for b in beats)  # no failsafe
-            assert arm(gcs) == M.MAV_RESULT_ACCEPTED  # commands answered on wall time
-            assert gcs.result(M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == M.MAV_RESULT_ACCEPTED
-            assert sim("status")["t"] == stood_at
-            assert "Simulator lost" not in gcs.texts
-            sim("resume")
-            assert gcs.wait_sim(lambda g: g.sim_ms > stood_at * 1000 + 500, 2.0), "time did not go on"
+            gcs.connect()  # the simulator is up: its zenoh endpoint listens
+            with sim_control(stack) as sim:
+                sim("pause")
+                assert gcs.wait_message("STATUSTEXT", lambda m: m.text == "Waiting for the simulator (lockstep)",
+                                        wall_s=LOSS_WALL_S)
+                stood_at = sim("status")["t"]
+                beats = [gcs.wait_message("HEARTBEAT", lambda m: m.get_srcComponent() == 1, wall_s=LOSS_WALL_S)
+                         for _ in range(2)]
+                assert all(beats) and all(b.system_status == M.MAV_STATE_STANDBY for b in beats)  # no failsafe
+                assert arm(gcs) == M.MAV_RESULT_ACCEPTED  # commands answered on wall time
+                assert gcs.result(M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == M.MAV_RESULT_ACCEPTED
+                assert sim("status")["t"] == stood_at
+                assert "Simulator lost" not in gcs.texts
+                sim("resume")
+                assert gcs.wait_sim(lambda g: g.sim_ms > stood_at * 1000 + 500, 2.0), "time did not go on"
         finally:
             gcs.close()
