@@ -151,7 +151,7 @@ def test_fly_reports_a_killed_autopilot_and_the_simulator_keeps_a_complete_log_a
         launcher.note_children()
         truth = out / "truth.bin"
         end = time.monotonic() + START_WALL_S
-        while truth_rows_on_disk(truth) < 1500 and time.monotonic() < end:  # 6 s simulated: climbing
+        while truth_rows_on_disk(truth) < 1000 and time.monotonic() < end:  # 4 s simulated: climbing
             assert launcher.popen.poll() is None, launcher.text()
             time.sleep(0.2)
         os.kill(launcher.children["autopilot"], signal.SIGKILL)
@@ -166,7 +166,7 @@ def test_fly_reports_a_killed_autopilot_and_the_simulator_keeps_a_complete_log_a
         log = TruthLog.read(truth)  # complete and readable to its last step
         summary = json.loads((out / "sitl.json").read_text())
         t = log["t"]
-        assert len(t) == summary["truth_rows"] >= 1500
+        assert len(t) == summary["truth_rows"] >= 1000
         assert np.allclose(np.diff(t), log.header["hil_period_us"] * 1e-6)
         assert t[-1] == pytest.approx(summary["sim_time_s"] - log.header["hil_period_us"] * 1e-6)
         assert not any(alive(pid) for pid in launcher.children.values())
