@@ -161,6 +161,7 @@ def cmd_fly(args) -> int:
     print(f"quadpath fly: {cfg.follower} on the {cfg.path}, {cfg.laps:g} laps, "
           f"{'lockstep' if cfg.lockstep else 'real time'}, wind {cfg.wind}, seed {cfg.seed} -> {run_dir}",
           file=sys.stderr, flush=True)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # as Ctrl-C: the stack is stopped, nothing left
     try:
         metrics = fly(cfg, run_dir, progress=print_progress)
     except RuntimeError as exc:  # the stack refused the set-up (e.g. the mission upload)
