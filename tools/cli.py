@@ -177,11 +177,14 @@ def cmd_fly(args) -> int:
     print(f"quadpath fly: {cfg.follower} on the {cfg.path}, {cfg.laps:g} laps, "
           f"{'lockstep' if cfg.lockstep else 'real time'}, wind {cfg.wind}, seed {cfg.seed} -> {run_dir}",
           file=sys.stderr, flush=True)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # as Ctrl-C: the stack is stopped, nothing left
     try:
         metrics = fly(cfg, run_dir, progress=print_progress)
     except RuntimeError as exc:  # the stack refused the set-up (e.g. the mission upload)
         print(f"quadpath fly: error: {exc}", file=sys.stderr)
         return 1
+    if metrics.get("casualty_report"):
+        print(f"quadpath fly: {metrics['casualty_report']}", file=sys.stderr)
     print(format_metrics(metrics))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -338,15 +341,16 @@ def cmd_up(args) -> int:
     stopping = []
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
     with Stack(args.out, ports) as stack:
-        sitl = stack.start_sitl("--spawn", args.spawn, "--wind", args.wind, "--seed", str(args.seed),
-                                "--airframe", args.airframe, *mode)
+        stack.start_sitl("--spawn", args.spawn, "--wind", args.wind, "--seed", str(args.seed),
+                         "--airframe", args.airframe, *mode)
         extra = [a for e in args.endpoint for a in ("--endpoint", e)]
         if args.signing_key is not None:
             extra += ["--signing-key", str(args.signing_key.resolve())]
-        ap = stack.start_autopilot("--airframe", args.airframe, "--tlog", str(args.out / "gcs.tlog"), *extra)
+        stack.start_autopilot("--airframe", args.airframe, "--tlog", str(args.out / "gcs.tlog"), *extra)
         time.sleep(0.5)
-        if not (sitl.running() and ap.running()):
-            print("quadpath up: the stack did not start:\n" + sitl.tail() + "\n" + ap.tail(), file=sys.stderr)
+        if (dead := stack.casualty()) is not None:
+            print("quadpath up: the stack did not start: " + stack.stop_after_casualty(dead, grace_s=0.0),
+                  file=sys.stderr)
             return 1
         print(f"quadpath up: {'lockstep' if args.lockstep else f'real time ×{args.speed:g}'}, logs in {args.out}")
         print(f"  GCS  (QGroundControl, MAVProxy)  udp 127.0.0.1:{gcs_remote}   (autopilot binds {gcs_bind})")
@@ -358,15 +362,20 @@ def cmd_up(args) -> int:
         if args.signing_key is not None:
             state = "every link signed" if args.signing_key.exists() else "no key yet: a first SETUP_SIGNING sets it"
             print(f"  MAVLink 2 signing                 {args.signing_key}  ({state})")
+        print("  processes                         " + ", ".join(
+            f"{name} pid {proc.pid}" for name, proc in stack.processes.items()))
         print("  Ctrl-C stops", flush=True)
+        dead = None
         try:
-            while not stopping and sitl.running() and ap.running():
+            while not stopping and (dead := stack.casualty()) is None:
                 time.sleep(0.2)
-        except KeyboardInterrupt:
-            pass
+        except KeyboardInterrupt:  # Ctrl-C: a clean stop of everything, as SIGTERM
+            dead = None
+        if dead is not None:
+            print("quadpath up: " + stack.stop_after_casualty(dead), file=sys.stderr)
+            return 1
     print("quadpath up: stopped")
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())
