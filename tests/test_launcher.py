@@ -1,7 +1,8 @@
 """The launcher tells you what happened: ``quadpath up`` and ``quadpath fly`` watch their processes;
 one that stops unexpectedly is named with its exit status (the signal that killed it) and the end of
 its log, the others get a moment to react (their words are in the report), are stopped in order, and
-the launcher exits non-zero.  SIGTERM to the launcher is a clean, zero-exit stop of everything.
+the launcher exits non-zero.  SIGTERM (or Ctrl-C) to the launcher is a clean, zero-exit stop of everything, for
+``up`` and for ``fly``.
 
 Autopilot loss: the simulator of a flight whose autopilot is killed stops stepping, keeps its truth
 log complete to its last step and exits 0 on the launcher's SIGTERM."""
@@ -130,6 +131,22 @@ def test_sigterm_to_up_stops_everything_cleanly_with_exit_0(run_dir):
         launcher.popen.send_signal(signal.SIGTERM)
         assert launcher.wait() == 0
         assert "quadpath up: stopped" in launcher.text() and "unexpectedly" not in launcher.text()
+        assert not any(alive(pid) for pid in launcher.children.values())
+    finally:
+        launcher.stop()
+
+
+def test_sigterm_to_fly_stops_the_flight_cleanly_with_exit_0(run_dir):
+    launcher = Launcher(run_dir, "--log-level", "INFO", "fly", "--follower", "nlgl", "--path", "line",
+                        "--out", str(run_dir / "fly"))
+    try:
+        launcher.wait_for(r"started guidance \(pid \d+\)")
+        launcher.note_children()
+        assert set(launcher.children) == {"sitl", "autopilot", "guidance"}
+        launcher.popen.send_signal(signal.SIGTERM)
+        assert launcher.wait() == 0
+        text = launcher.text()
+        assert "stopped on request" in text and "unexpectedly" not in text
         assert not any(alive(pid) for pid in launcher.children.values())
     finally:
         launcher.stop()

@@ -183,6 +183,9 @@ def cmd_fly(args) -> int:
     except RuntimeError as exc:  # the stack refused the set-up (e.g. the mission upload)
         print(f"quadpath fly: error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: asked for, so a clean stop (issue 10 §3), not a failure
+        print(f"quadpath fly: stopped on request; the flight did not finish (logs in {run_dir})", file=sys.stderr)
+        return 0
     if metrics.get("casualty_report"):
         print(f"quadpath fly: {metrics['casualty_report']}", file=sys.stderr)
     print(format_metrics(metrics))
