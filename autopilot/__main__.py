@@ -63,6 +63,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--system-id", type=int, default=1)
     ap.add_argument("--param", type=param_assignment, action="append", default=[],
                     help="NAME=VALUE parameter at boot (repeatable)")
+    ap.add_argument("--battery-charge", type=float, default=1.0, metavar="FRACTION",
+                    help="charge of the battery at start, 0..1 (e.g. just above a failsafe threshold)")
     ap.add_argument("--lockstep-wait-client", type=float, default=0.0, metavar="S",
                     help="hold simulated time at 0 until a lockstep client registers (at most S wall s)")
     ap.add_argument("--lockstep-timeout", type=float, default=2.0, metavar="S",
@@ -80,6 +82,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     args = ap.parse_args(argv)
     if not 1 <= args.system_id <= 254:
         ap.error("--system-id must be within 1..254")
+    if not 0.0 <= args.battery_charge <= 1.0:
+        ap.error("--battery-charge must be within 0..1")
     return args
 
 
@@ -122,7 +126,7 @@ def main(argv=None) -> int:
     fc = FlightController(airframe, params, args.home, hil, links, args.system_id,
                           lockstep_wait_s=args.lockstep_wait_client, lockstep_timeout_s=args.lockstep_timeout,
                           ground_truth_hz=args.ground_truth_hz, session=session, vehicle=args.vehicle,
-                          spin_s=args.spin_us * 1e-6)
+                          spin_s=args.spin_us * 1e-6, battery_charge=args.battery_charge)
 
     def stop(signum, _frame):
         log.info("signal %d: stopping", signum)

@@ -14,19 +14,20 @@ class BatteryReading(NamedTuple):
     current: float  # A
     consumed_mah: float
     remaining_percent: float
+    charge_state: int  # MAV_BATTERY_CHARGE_STATE: the failsafe's warning level (autopilot.failsafes)
 
 
 class Battery:
     def __init__(self, cells: int = 4, capacity_mah: float = 5000.0, full_cell_v: float = 4.2,
                  empty_cell_v: float = 3.5, resistance_ohm: float = 0.02, max_current_a: float = 60.0,
-                 idle_current_a: float = 0.4):
+                 idle_current_a: float = 0.4, initial_charge: float = 1.0):
         self.cells = cells
         self.capacity_mah = capacity_mah
         self.full_cell_v, self.empty_cell_v = full_cell_v, empty_cell_v
         self.resistance = resistance_ohm
         self.max_current = max_current_a
         self.idle_current = idle_current_a
-        self.consumed_mah = 0.0
+        self.consumed_mah = (1.0 - initial_charge) * capacity_mah  # a pack not full at start (tests, what-ifs)
         self.current = idle_current_a
 
     def update(self, motor_percent, dt: float) -> None:
@@ -36,13 +37,19 @@ class Battery:
         self.consumed_mah += self.current * dt / 3.6
 
     @property
+    def remaining(self) -> float:
+        """The charge left, 0..1 (PX4's battery_status.remaining)."""
+        return max(0.0, 1.0 - self.consumed_mah / self.capacity_mah)
+
+    @property
     def remaining_percent(self) -> float:
-        return max(0.0, 100.0 * (1.0 - self.consumed_mah / self.capacity_mah))
+        return 100.0 * self.remaining
 
     @property
     def voltage(self) -> float:
         cell = self.empty_cell_v + (self.full_cell_v - self.empty_cell_v) * self.remaining_percent / 100.0
         return self.cells * cell - self.resistance * self.current
 
-    def reading(self) -> BatteryReading:
-        return BatteryReading(self.cells, self.voltage, self.current, self.consumed_mah, self.remaining_percent)
+    def reading(self, charge_state: int) -> BatteryReading:
+        return BatteryReading(self.cells, self.voltage, self.current, self.consumed_mah, self.remaining_percent,
+                              charge_state)

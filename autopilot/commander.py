@@ -8,7 +8,9 @@ Modes (PX4 names): POSCTL and AUTO.LOITER hold a position (there is no RC), AUTO
 ramp and then holds, AUTO.LAND descends at MPC_LAND_SPEED, AUTO.RTL climbs, returns and lands,
 AUTO.MISSION flies the uploaded mission, OFFBOARD follows SET_POSITION_TARGET_LOCAL_NED or
 SET_ACTUATOR_CONTROL_TARGET.  Offboard loss (no setpoint for COM_OF_LOSS_T): hold for
-QP_OFB_HOLD_T, then land; landed vehicles disarm after COM_DISARM_LAND.
+QP_OFB_HOLD_T, then land; landed vehicles disarm after COM_DISARM_LAND.  Data-link loss, the battery
+and the geofence are watched by autopilot.failsafes; the commander tells their events and takes their
+actions (Hold, Return, Land), each only if stronger than the one already in force.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from typing import NamedTuple
 
 from autopilot.cascade import CascadeTarget, Horizontal
 from autopilot.estimator import Estimate
+from autopilot.failsafes import Action, FailsafeEvent, Failsafes
 from autopilot.mission import HandOver
 from autopilot.params import ParamStore
 from autopilot.setpoints import MotionSetpoint, VelocityFrame
@@ -96,6 +99,7 @@ class Commander:
         self.ground_altitude = 0.0
         self.failsafe: str | None = None
         self.mission = None  # autopilot.mission.MissionRunner, set by the flight controller
+        self.failsafes: Failsafes | None = None  # the monitors, set by the flight controller
         self.home_xy = (0.0, 0.0)
         self._hold: tuple[float, float, float, float] | None = None  # x, y, z, ψ (paper)
         self._takeoff: tuple[float, float, float, float] | None = None
@@ -129,6 +133,10 @@ class Commander:
                 return DENIED
             if self.mode == FlightMode.OFFBOARD and not self.offboard_alive(t):
                 self.notify(CRITICAL, "Arming denied: no offboard setpoints")
+                return DENIED
+            refusal = self.failsafes.arming_refusal(t) if self.failsafes is not None else None
+            if refusal is not None:  # PX4's pre-arm checks (a forced arm skips them, as PX4's does)
+                self.notify(CRITICAL, refusal)
                 return DENIED
         self.armed = True
         self._armed_t = t
@@ -247,6 +255,8 @@ class Commander:
 
     # --- every tick -----------------------------------------------------------------------------
     def update(self, t: float, est: Estimate | None, dt: float) -> Demand:
+        if est is not None and self.failsafes is not None:
+            self._watch(t, est)
         if est is None or not self.armed:
             if est is not None:
                 self._detect_landing(t, est, None)
@@ -264,6 +274,27 @@ class Commander:
                 return demand
             return IDLE
         return demand
+
+    def _watch(self, t: float, est: Estimate) -> None:
+        """The monitors' events: told on every link, their actions taken while armed."""
+        s = est.state
+        hx, hy = self.home_xy
+        for event in self.failsafes.update(t, s.x - hx, s.y - hy, s.z, self.armed):
+            self.notify(event.severity, event.text)
+            if self.armed and event.action >= Action.HOLD:
+                self._failsafe_action(event, t, est)
+
+    def _failsafe_action(self, event: FailsafeEvent, t: float, est: Estimate) -> None:
+        action = event.action
+        if self.landed and action == Action.RETURN:
+            action = Action.LAND  # nowhere to return to from the ground: land (and so disarm)
+        in_force = {FlightMode.LAND: Action.LAND, FlightMode.RTL: Action.RETURN}.get(
+            self.mode, Action.HOLD if self.failsafe and self.mode == FlightMode.LOITER else Action.NONE)
+        if action <= in_force:
+            return  # never from a landing back to a return or a hold
+        self.failsafe, self._failsafe_t = event.failsafe, t
+        mode = {Action.HOLD: FlightMode.LOITER, Action.RETURN: FlightMode.RTL, Action.LAND: FlightMode.LAND}[action]
+        self._enter(mode, t, est)
 
     def _failsafes(self, t: float, est: Estimate) -> None:
         p = self.params

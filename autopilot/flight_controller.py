@@ -27,6 +27,7 @@ from autopilot.cascade import CascadeTarget, Table3Cascade
 from autopilot.commander import Commander, DemandKind
 from autopilot.commands import CommandHandler, Instant, LockstepControl
 from autopilot.estimator import GroundTruthEstimator
+from autopilot.failsafes import Failsafes
 from autopilot.links import Ids, Link
 from autopilot.lockstep import LockstepClient
 from autopilot.mission import MissionRunner
@@ -61,7 +62,8 @@ ACTIVITIES = ("wait_simulator", "wait_guidance", "receive", "control", "sample",
 class FlightController:
     def __init__(self, airframe: Airframe, params: ParamStore, home: Home, hil: UdpEndpoint, links: list[Link],
                  system_id: int = 1, lockstep_wait_s: float = 0.0, lockstep_timeout_s: float = 2.0,
-                 ground_truth_hz: float = 10.0, session=None, vehicle: str = "quad", spin_s: float = 0.0):
+                 ground_truth_hz: float = 10.0, session=None, vehicle: str = "quad", spin_s: float = 0.0,
+                 battery_charge: float = 1.0):
         self.airframe = airframe
         self.params = params
         self.home = home
@@ -78,7 +80,9 @@ class FlightController:
         self.commander = Commander(params, self.notify)
         self.cascade = Table3Cascade(params, airframe)
         self.allocator = ThrustTorqueAllocator(airframe)
-        self.battery = Battery()
+        self.battery = Battery(initial_charge=battery_charge)
+        self.failsafes = Failsafes(params, self.battery)
+        self.commander.failsafes = self.failsafes
         self.mission = MissionRunner(params, home, self._item_reached)
         self.commander.mission = self.mission
         self.telemetry = Telemetry(system_id)
@@ -133,7 +137,8 @@ class FlightController:
     def snapshot(self) -> VehicleSnapshot:
         """The vehicle now, for telemetry."""
         return VehicleSnapshot(self.time_us, self.estimate, self.commander.view(), tuple(self.motor_percent),
-                               self.cascade_target, self.cascade.last, self.battery.reading(),
+                               self.cascade_target, self.cascade.last,
+                               self.battery.reading(self.failsafes.battery.level.charge_state),
                                self.mission.view(), self.home, self.load_percent)
 
     def _item_reached(self, seq: int) -> None:
@@ -223,6 +228,9 @@ class FlightController:
                 self.commands.handle_set_mode(msg, link, addr)
             elif kind == "STATUSTEXT":
                 self._forward(link, msg)
+            elif kind == "HEARTBEAT":
+                if msg.type == M.MAV_TYPE_GCS:  # what PX4 counts as a ground station (onboard ones do not)
+                    self.failsafes.data_link.gcs_heartbeat(self.t)
         except SetpointRejected as why:
             self._rejected_setpoints += 1
             self.notify_once(f"setpoint:{why}", M.MAV_SEVERITY_WARNING, f"Setpoint refused: {why}")

@@ -45,6 +45,7 @@ class ParamSpec:
     maximum: float = math.inf
     doc: str = ""
     read_only: bool = False
+    allowed: tuple[float, ...] = ()  # an enumeration's values (PX4's), when not every integer in range is one
 
 
 # (section, key in the gains file) -> parameter name
@@ -80,6 +81,7 @@ def flight_params(hover_percent: float, system_id: int) -> list[ParamSpec]:
                   doc="offboard setpoint loss timeout, simulated s"),
         ParamSpec("QP_OFB_HOLD_T", 3.0, minimum=0.0, maximum=600.0,
                   doc="after offboard loss: hold this long (simulated s), then land"),
+        *failsafe_params(),
         ParamSpec("COM_DISARM_LAND", 2.0, minimum=-1.0, maximum=20.0,
                   doc="disarm this long after landing, s (-1: never)"),
         ParamSpec("COM_DISARM_PRFLT", 10.0, minimum=-1.0, maximum=60.0,
@@ -90,6 +92,29 @@ def flight_params(hover_percent: float, system_id: int) -> list[ParamSpec]:
         ParamSpec("MAV_COMP_ID", 1.0, INT32, 1, 1, "MAVLink component id", read_only=True),
         ParamSpec("MAV_TYPE", float(mavlink.MAV_TYPE_QUADROTOR), INT32, 2, 2, "vehicle type (quadrotor)",
                   read_only=True),
+    ]
+
+
+def failsafe_params() -> list[ParamSpec]:
+    """Data-link loss, battery and geofence (autopilot.failsafes): PX4's names, defaults and values."""
+    return [
+        ParamSpec("COM_DL_LOSS_T", 10.0, minimum=1.0, maximum=300.0,
+                  doc="GCS heartbeat loss timeout, simulated s (PX4 allows 5 s and more)"),
+        ParamSpec("NAV_DLL_ACT", 0.0, INT32, 0, 3, "GCS loss action: 0 disabled, 1 hold, 2 return, 3 land"),
+        ParamSpec("BAT_LOW_THR", 0.15, minimum=0.12, maximum=0.5, doc="low battery level, fraction of the charge"),
+        ParamSpec("BAT_CRIT_THR", 0.07, minimum=0.05, maximum=0.5,
+                  doc="critical battery level (arming refused below), fraction of the charge"),
+        ParamSpec("BAT_EMERGEN_THR", 0.05, minimum=0.03, maximum=0.5,
+                  doc="emergency battery level, fraction of the charge"),
+        ParamSpec("COM_LOW_BAT_ACT", 0.0, INT32, 0, 3,
+                  "low battery action: 0 warn, 2 land, 3 return at critical and land at emergency",
+                  allowed=(0.0, 2.0, 3.0)),
+        ParamSpec("GF_MAX_HOR_DIST", 0.0, minimum=0.0, maximum=10000.0,
+                  doc="geofence: horizontal distance from home, m (0: off)"),
+        ParamSpec("GF_MAX_VER_DIST", 0.0, minimum=0.0, maximum=10000.0,
+                  doc="geofence: height above home, m (0: off)"),
+        ParamSpec("GF_ACTION", 2.0, INT32, 0, 5, "geofence breach action: 0 none, 1 warn, 2 hold, 3 return, 5 land",
+                  allowed=(0.0, 1.0, 2.0, 3.0, 5.0)),
     ]
 
 
@@ -137,6 +162,8 @@ class ParamStore:
             value = float(round(value))
         if not spec.minimum <= value <= spec.maximum:
             return False, f"{name}: {value:g} outside [{spec.minimum:g}, {spec.maximum:g}]"
+        if spec.allowed and value not in spec.allowed:
+            return False, f"{name}: {value:g} not one of {', '.join(f'{v:g}' for v in spec.allowed)}"
         self.values[name] = value
         for listener in self._listeners:
             listener(name, value)

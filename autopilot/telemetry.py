@@ -22,6 +22,7 @@ M = mavlink
 SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
            | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_GPS)
 PREARM = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
+BATTERY_SENSOR = M.MAV_SYS_STATUS_SENSOR_BATTERY  # healthy until the critical level (PX4)
 
 NAN_COVARIANCE = [float("nan")] + [0.0] * 20
 UINT16_MAX = 65535
@@ -121,9 +122,12 @@ class OnDemand:
 
 # --- the builders -------------------------------------------------------------------------------
 def sys_status(v: VehicleSnapshot):
-    health = SENSORS | (PREARM if v.prearm_ok else 0) if v.estimate is not None else 0
     b = v.battery
-    return F.MAVLink_sys_status_message(SENSORS, SENSORS, health, int(v.load_percent * 10),
+    health = SENSORS | (PREARM if v.prearm_ok else 0) if v.estimate is not None else 0
+    if b.charge_state < M.MAV_BATTERY_CHARGE_STATE_CRITICAL:
+        health |= BATTERY_SENSOR
+    present = SENSORS | BATTERY_SENSOR
+    return F.MAVLink_sys_status_message(present, present, health, int(v.load_percent * 10),
                                         int(b.voltage * 1000), int(b.current * 100), int(b.remaining_percent),
                                         0, 0, 0, 0, 0, 0)
 
@@ -211,7 +215,7 @@ def battery_status(v: VehicleSnapshot):
     cells = [int(b.voltage / b.cells * 1000)] * b.cells + [UINT16_MAX] * (10 - b.cells)
     return F.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, INT16_MAX,
                                             cells, int(b.current * 100), int(b.consumed_mah), -1,
-                                            int(b.remaining_percent))
+                                            int(b.remaining_percent), 0, b.charge_state)
 
 
 def vfr_hud(v: VehicleSnapshot):

@@ -69,6 +69,8 @@ def build_parser() -> Parser:
     f.add_argument("--follower-timeout", type=float, default=1.0, metavar="S",
                    help="wall s a follower call may take before it counts as hung (default 1)")
     f.add_argument("--quiet-gcs", action="store_true", help="GCS link sends HEARTBEAT only")
+    f.add_argument("--battery-charge", type=float, default=1.0, metavar="FRACTION",
+                   help="the battery's charge at start, 0..1 (default full)")
     f.add_argument("--json", type=Path, help="write the metrics JSON here")
     f.add_argument("--out", type=Path, help="run folder (logs, truth log); default runs/fly-<follower>")
 
@@ -84,6 +86,10 @@ def build_parser() -> Parser:
     u.add_argument("--api", default="14580:14540", help="API link BIND:REMOTE")
     u.add_argument("--endpoint", action="append", default=[], help="extra link BIND:REMOTE (repeatable)")
     u.add_argument("--zenoh-port", type=int, default=7447)
+    u.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="autopilot parameter at boot, e.g. NAV_DLL_ACT=2 (repeatable)")
+    u.add_argument("--battery-charge", type=float, default=1.0, metavar="FRACTION",
+                   help="the battery's charge at start, 0..1 (default full)")
     u.add_argument("--out", type=Path, default=Path("runs/up"), help="log folder")
 
     sub.add_parser("list", help="the followers and paths available (built-in and installed), with their parameters")
@@ -150,13 +156,16 @@ def cmd_fly(args) -> int:
                        airframe=args.airframe, rate_hz=args.rate_hz,
                        follower_params=str(args.params.resolve()) if args.params else None,
                        follower_set=dict(args.set), path_set=path_set, gcs_streams=not args.quiet_gcs,
-                       mission=str(args.mission) if args.mission else None, follower_timeout_s=args.follower_timeout)
+                       mission=str(args.mission) if args.mission else None, follower_timeout_s=args.follower_timeout,
+                       battery_charge=args.battery_charge)
     try:
         check_flight(cfg, explicit_laps=args.laps)
     except (ValueError, FollowerError) as exc:  # unknown names, parameters, refusals: before anything starts
         return misuse(str(exc))
     if cfg.laps <= 0 or cfg.speed <= 0 or cfg.follower_timeout_s <= 0:
         return misuse("--laps, --speed and --follower-timeout must be positive")
+    if not 0.0 <= cfg.battery_charge <= 1.0:
+        return misuse("--battery-charge must be within 0..1")
     run_dir = args.out or Path("runs") / f"fly-{cfg.follower.replace(':', '-')}"
     print(f"quadpath fly: {cfg.follower} on the {cfg.path}, {cfg.laps:g} laps, "
           f"{'lockstep' if cfg.lockstep else 'real time'}, wind {cfg.wind}, seed {cfg.seed} -> {run_dir}",
@@ -308,6 +317,7 @@ def cmd_up(args) -> int:
         sitl = stack.start_sitl("--spawn", args.spawn, "--wind", args.wind, "--seed", str(args.seed),
                                 "--airframe", args.airframe, *mode)
         extra = [a for e in args.endpoint for a in ("--endpoint", e)]
+        extra += [a for p in args.param for a in ("--param", p)] + ["--battery-charge", str(args.battery_charge)]
         ap = stack.start_autopilot("--airframe", args.airframe, "--tlog", str(args.out / "gcs.tlog"), *extra)
         time.sleep(0.5)
         if not (sitl.running() and ap.running()):

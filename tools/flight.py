@@ -47,6 +47,7 @@ class FlightConfig:
     max_sim_time_s: float | None = None  # default: from the course's length
     wall_timeout_s: float | None = None
     follower_timeout_s: float = 1.0  # wall s a follower call may take before it counts as hung
+    battery_charge: float = 1.0  # the pack's charge at start, 0..1
     answer_delay_ms: float = 0.0  # the guidance waits this long (wall) before each answer: a test of lockstep
 
     def course(self) -> CoursePath | None:
@@ -103,6 +104,8 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
             ap_args += ["--lockstep-wait-client", "60"]
         if not cfg.gcs_streams:
             ap_args += ["--gcs-streams", "heartbeat"]
+        if cfg.battery_charge != 1.0:
+            ap_args += ["--battery-charge", str(cfg.battery_charge)]
         stack.start_autopilot(*ap_args)
         if mission is not None:
             upload_mission(mission.items(Home()), stack.ports.gcs_remote)

@@ -16,8 +16,8 @@ ask for it — no conftest, no import::
 The factory
 -----------
 ``quadpath_stack(airframe="table5", wind="none", seed=0, spawn=(0, 0, 0), spawn_yaw_deg=0.0,
-lockstep=True, speed=1.0, latency_ms=0.0, params=None, gcs_streams="default", wait_client_s=60.0,
-max_sim_time_s=None, truth_every=5, wall_factor=None, run_dir=None)`` starts ``python -m sitl`` and
+lockstep=True, speed=1.0, latency_ms=0.0, params=None, battery_charge=1.0, gcs_streams="default",
+wait_client_s=60.0, max_sim_time_s=None, truth_every=5, wall_factor=None, run_dir=None)`` starts ``python -m sitl`` and
 ``python -m autopilot`` on free 127.0.0.1 ports (``tools.launch.Stack``) and returns a ``StackHandle``.
 
 * ``spawn`` is north, east, down in metres (MAVLink NED) and ``spawn_yaw_deg`` the NED yaw: put the
@@ -27,7 +27,8 @@ max_sim_time_s=None, truth_every=5, wall_factor=None, run_dir=None)`` starts ``p
   ``LockstepClient``; README, *Lockstep offboard clients*).  ``lockstep=False``: real time × ``speed``,
   for tools that do not answer samples (MAVSDK, pymavlink, QGroundControl).
 * ``latency_ms``: the lockstep link latency (autopilot parameter ``QP_LINK_LAT_MS``); ``params``: other
-  autopilot parameters at boot, ``{"COM_OF_LOSS_T": 2.0}``.
+  autopilot parameters at boot, ``{"COM_OF_LOSS_T": 2.0}``; ``battery_charge``: the pack's charge at
+  start, 0..1 (just above ``BAT_CRIT_THR``, say, to meet the battery failsafe within seconds).
 * ``truth_every``: publish ground truth on zenoh every N HIL steps (4 ms each); the truth *log* always
   holds every step.  ``wall_factor``: wall seconds allowed per simulated second of a wait (default 10
   in lockstep, 3/speed in real time) on top of 60 s — so a wait can never hang a test.
@@ -359,7 +360,8 @@ def _wait_listening(port: int, proc, wall_timeout_s: float) -> None:
 def start_stack(run_dir: Path, *, airframe: str | None = None, wind: str = "none", seed: int = 0,
                 spawn: tuple[float, float, float] = (0.0, 0.0, 0.0), spawn_yaw_deg: float = 0.0,
                 lockstep: bool = True, speed: float = 1.0, latency_ms: float = 0.0,
-                params: dict[str, float] | None = None, gcs_streams: str = "default", wait_client_s: float = 60.0,
+                params: dict[str, float] | None = None, battery_charge: float = 1.0, gcs_streams: str = "default",
+                wait_client_s: float = 60.0,
                 max_sim_time_s: float | None = None, truth_every: int = 5, wall_factor: float | None = None,
                 log_level: str = "INFO") -> StackHandle:
     """sitl + autopilot on free ports, their logs and truth log in ``run_dir`` (module docstring)."""
@@ -388,7 +390,7 @@ def start_stack(run_dir: Path, *, airframe: str | None = None, wind: str = "none
                                 "--truth-log", str(run_dir / "truth.bin"), "--summary", str(run_dir / "sitl.json"),
                                 "--truth-every", str(int(truth_every)), *limits, *mode)
         ap_args = ["--airframe", airframe, "--param", f"QP_LINK_LAT_MS={latency_ms}", "--tlog",
-                   str(run_dir / "gcs.tlog"), "--gcs-streams", gcs_streams]
+                   str(run_dir / "gcs.tlog"), "--gcs-streams", gcs_streams, "--battery-charge", str(battery_charge)]
         for name, value in (params or {}).items():
             ap_args += ["--param", f"{name}={value}"]
         if lockstep:
