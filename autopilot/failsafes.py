@@ -13,7 +13,7 @@ An action is never undone when its cause goes away: the pilot decides what happe
 - Battery (``BAT_LOW_THR``, ``BAT_CRIT_THR``, ``BAT_EMERGEN_THR``, ``COM_LOW_BAT_ACT``): the warning
   level only rises (a pack does not recharge in flight); each level is told once.
 - Geofence (``GF_MAX_HOR_DIST``, ``GF_MAX_VER_DIST``, ``GF_ACTION``): a cylinder about home; each
-  breach is told once, and a new one after the vehicle came back inside.
+  breach is told once, and a new one after the vehicle came back inside (by GEOFENCE_REARM_M).
 
 A parameter at 0 (NAV_DLL_ACT, a fence distance) switches its monitor off: no text, no action.
 """
@@ -139,6 +139,10 @@ class BatteryMonitor:
         return FailsafeEvent("battery", action, BATTERY_SEVERITY[level], BATTERY_TEXTS[level, action])
 
 
+#: m back inside the fence before a breach is over (the next one is told again)
+GEOFENCE_REARM_M = 0.5
+
+
 class GeofenceMonitor:
     def __init__(self, params: ParamStore):
         self.params = params
@@ -155,9 +159,14 @@ class GeofenceMonitor:
 
     def update(self, north_m: float, east_m: float, height_m: float) -> FailsafeEvent | None:
         """The position relative to home (any horizontal axes: only the distance counts)."""
-        breach = self.outside(math.hypot(north_m, east_m), height_m)
-        if breach is None or self.breached:
-            self.breached = breach is not None
+        horizontal = math.hypot(north_m, east_m)
+        breach = self.outside(horizontal, height_m)
+        if self.breached:
+            # over when back inside by a margin: a vehicle holding at the fence is one breach, not many
+            self.breached = breach is not None or self.outside(horizontal + GEOFENCE_REARM_M,
+                                                               height_m + GEOFENCE_REARM_M) is not None
+            return None
+        if breach is None:
             return None
         self.breached = True
         action = GEOFENCE_ACTIONS[int(self.params["GF_ACTION"])]

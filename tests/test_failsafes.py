@@ -110,7 +110,9 @@ def test_geofence_breach_told_once_per_breach():
     breach = fence.update(3.0, 4.1, 2.0)
     assert breach.action == Action.HOLD and breach.text == "Geofence: 5.1 m from home (max 5 m)"
     assert fence.update(6.0, 0.0, 2.0) is None  # still out: once
-    assert fence.update(1.0, 0.0, 2.0) is None  # back inside: the next breach is told again
+    assert fence.update(4.8, 0.0, 2.0) is None  # in by less than GEOFENCE_REARM_M: the same breach
+    assert fence.update(5.1, 0.0, 2.0) is None
+    assert fence.update(1.0, 0.0, 2.0) is None  # well back inside: the next breach is told again
     assert fence.update(0.0, 0.0, 10.5).text == "Geofence: 10.5 m above home (max 10 m)"
 
 
