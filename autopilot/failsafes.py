@@ -21,6 +21,7 @@ A parameter at 0 (NAV_DLL_ACT, a fence distance) switches its monitor off: no te
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from enum import IntEnum
 from typing import NamedTuple
 
@@ -70,8 +71,10 @@ class DataLinkMonitor:
         return last is None or t - last > self.params["COM_DL_LOSS_T"]
 
     def update(self, t: float) -> FailsafeEvent | None:
+        if self.last_heartbeat_t is None:
+            return None
         action = DATA_LINK_ACTIONS[int(self.params["NAV_DLL_ACT"])]
-        if self.last_heartbeat_t is None or action == Action.NONE:
+        if action == Action.NONE:
             return None
         if self.lost(t):
             if self._told_lost:
@@ -129,6 +132,8 @@ class BatteryMonitor:
     def update(self, remaining: float) -> FailsafeEvent | None:
         """``remaining``: the charge left, 0..1.  An event when the level rises (to the worst one
         reached, should a pack start below several thresholds)."""
+        if self.level == BatteryLevel.OK and remaining >= self.params["BAT_LOW_THR"]:
+            return None  # every tick of a healthy pack: one comparison
         level = self.level_of(remaining)
         if level <= self.level:
             return None
@@ -159,6 +164,9 @@ class GeofenceMonitor:
 
     def update(self, north_m: float, east_m: float, height_m: float) -> FailsafeEvent | None:
         """The position relative to home (any horizontal axes: only the distance counts)."""
+        if not (self.params["GF_MAX_HOR_DIST"] > 0 or self.params["GF_MAX_VER_DIST"] > 0):
+            self.breached = False
+            return None  # no fence (PX4's default)
         horizontal = math.hypot(north_m, east_m)
         breach = self.outside(horizontal, height_m)
         if self.breached:
@@ -175,6 +183,9 @@ class GeofenceMonitor:
         return FailsafeEvent("geofence", action, CRITICAL if action > Action.WARN else WARNING, breach)
 
 
+NO_EVENTS: tuple[FailsafeEvent, ...] = ()
+
+
 class Failsafes:
     """The three monitors, as the commander asks them each tick and at arming."""
 
@@ -185,12 +196,13 @@ class Failsafes:
         self.battery = BatteryMonitor(params)
         self.geofence = GeofenceMonitor(params)
 
-    def update(self, t: float, north_m: float, east_m: float, height_m: float, armed: bool) -> list[FailsafeEvent]:
+    def update(self, t: float, north_m: float, east_m: float, height_m: float, armed: bool) -> Sequence[FailsafeEvent]:
         """This tick's events, in the order they are told.  The fence is watched while armed only."""
-        events = [self.data_link.update(t), self.battery.update(self.pack.remaining)]
-        if armed:
-            events.append(self.geofence.update(north_m, east_m, height_m))
-        return [e for e in events if e is not None]
+        link, battery = self.data_link.update(t), self.battery.update(self.pack.remaining)
+        fence = self.geofence.update(north_m, east_m, height_m) if armed else None
+        if link is None and battery is None and fence is None:
+            return NO_EVENTS  # nearly every tick
+        return [e for e in (link, battery, fence) if e is not None]
 
     def arming_refusal(self, t: float) -> str | None:
         """Why PX4's pre-arm checks would refuse now, or None."""
