@@ -80,7 +80,7 @@ class FlightController:
         self.commander = Commander(params, self.notify)
         self.cascade = Table3Cascade(params, airframe)
         self.allocator = ThrustTorqueAllocator(airframe)
-        self.battery = Battery(initial_charge=battery_charge)
+        self.battery = Battery(initial_charge=battery_charge, min_charge=params["SIM_BAT_MIN_PCT"] / 100.0)
         self.failsafes = Failsafes(params, self.battery)
         self.commander.failsafes = self.failsafes
         self.mission = MissionRunner(params, home, self._item_reached)
@@ -148,6 +148,8 @@ class FlightController:
     def _param_changed(self, name: str, value: float) -> None:
         if name == "QP_LINK_LAT_MS" and self.lockstep is not None:
             self.lockstep.latency_us = round(value * 1000)
+        elif name == "SIM_BAT_MIN_PCT":
+            self.battery.min_charge = value / 100.0
 
     # --- lockstep client ------------------------------------------------------------------------
     def register_lockstep_client(self, link: Link, addr: tuple[str, int], interval_us: int) -> int:

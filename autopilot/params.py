@@ -106,6 +106,8 @@ def failsafe_params() -> list[ParamSpec]:
                   doc="critical battery level (arming refused below), fraction of the charge"),
         ParamSpec("BAT_EMERGEN_THR", 0.05, minimum=0.03, maximum=0.5,
                   doc="emergency battery level, fraction of the charge"),
+        ParamSpec("SIM_BAT_MIN_PCT", 50.0, minimum=0.0, maximum=100.0,
+                  doc="the simulated pack stops draining here, % (unless it started below: --battery-charge)"),
         ParamSpec("COM_LOW_BAT_ACT", 0.0, INT32, 0, 3,
                   "low battery action: 0 warn, 2 land, 3 return at critical and land at emergency",
                   allowed=(0.0, 2.0, 3.0)),

@@ -96,11 +96,23 @@ def test_battery_level_only_rises_and_a_low_pack_starts_at_its_worst_level():
     assert moved.update(0.29).text == "Low battery level, return advised"
 
 
-def test_the_pack_starts_at_its_initial_charge_and_drains_with_the_motors():
-    pack = Battery(initial_charge=0.16)
+def test_the_pack_starts_at_its_initial_charge_and_drains_with_the_motors_to_its_floor():
+    pack = Battery(initial_charge=0.16, min_charge=0.5)  # started below SIM_BAT_MIN_PCT: drains to empty
     assert abs(pack.remaining - 0.16) < 1e-12 and abs(pack.remaining_percent - 16.0) < 1e-9
     pack.update([40.0] * 4, 10.0)  # ten seconds near hover
     assert 0.14 < pack.remaining < 0.16
+    pack.update([40.0] * 4, 1000.0)
+    assert pack.remaining == 0.0
+    full = Battery(min_charge=0.5)  # PX4 SITL's floor: an hour of flight never trips a battery failsafe
+    for _ in range(3600):
+        full.update([40.0] * 4, 1.0)
+    assert full.remaining == 0.5
+    full.min_charge = 0.6  # raised later: no recharge
+    full.update([40.0] * 4, 1.0)
+    assert full.remaining == 0.5
+    full.min_charge = 0.0  # lowered (a PARAM_SET): drains on
+    full.update([40.0] * 4, 10.0)
+    assert full.remaining < 0.5
 
 
 # --- geofence -------------------------------------------------------------------------------------
