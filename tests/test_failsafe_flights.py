@@ -151,8 +151,8 @@ def test_battery_returns_at_critical_lands_at_emergency_and_refuses_to_arm(run_d
 
 def test_geofence_holds_at_a_breach_and_lands_at_the_next(run_dir):
     with failsafe_stack(run_dir, "--param", "GF_MAX_HOR_DIST=3", "--param", "GF_MAX_VER_DIST=4",
-                        "--param", "MPC_XY_VEL_MAX=1") as (stack, gcs):  # at 1 m/s: a short overshoot
-        gcs.take_off()  # GF_ACTION 2 (hold), PX4's default
+                        "--param", "MPC_XY_VEL_MAX=1", "--param", "MPC_LAND_SPEED=1.5") as (stack, gcs):
+        gcs.take_off()  # GF_ACTION 2 (hold), PX4's default; at MPC_XY_VEL_MAX 1 m/s a short overshoot
         assert gcs.result(REPOSITION, -1, 0, 0, NAN, 5 * 1e4, 0, -2.5, frame=M.MAV_FRAME_LOCAL_NED) == ACCEPTED
         gcs.wait_text("Geofence: 3.", 10.0)  # 3.0 m from home (max 3 m), to the step
         assert gcs.custom_mode == FlightMode.LOITER
