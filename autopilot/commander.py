@@ -134,7 +134,8 @@ class Commander:
             if self.mode == FlightMode.OFFBOARD and not self.offboard_alive(t):
                 self.notify(CRITICAL, "Arming denied: no offboard setpoints")
                 return DENIED
-            refusal = self.failsafes.arming_refusal(t) if self.failsafes is not None else None
+            s, (hx, hy) = est.state, self.home_xy
+            refusal = None if self.failsafes is None else self.failsafes.arming_refusal(t, s.x - hx, s.y - hy, s.z)
             if refusal is not None:  # PX4's pre-arm checks (a forced arm skips them, as PX4's does)
                 self.notify(CRITICAL, refusal)
                 return DENIED

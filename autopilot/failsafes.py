@@ -204,10 +204,13 @@ class Failsafes:
             return NO_EVENTS  # nearly every tick
         return [e for e in (link, battery, fence) if e is not None]
 
-    def arming_refusal(self, t: float) -> str | None:
-        """Why PX4's pre-arm checks would refuse now, or None."""
+    def arming_refusal(self, t: float, north_m: float, east_m: float, height_m: float) -> str | None:
+        """Why PX4's pre-arm checks would refuse now (the vehicle where it is, relative to home), or None."""
         if DATA_LINK_ACTIONS[int(self.params["NAV_DLL_ACT"])] != Action.NONE and self.data_link.lost(t):
             return "Preflight Fail: No connection to the GCS"
+        if GEOFENCE_ACTIONS[int(self.params["GF_ACTION"])] != Action.NONE \
+                and self.geofence.outside(math.hypot(north_m, east_m), height_m) is not None:
+            return "Preflight Fail: Vehicle outside geofence"
         if self.battery.level_of(self.pack.remaining) >= BatteryLevel.CRITICAL:
             return "Preflight Fail: battery level critical"
         return None

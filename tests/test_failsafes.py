@@ -184,7 +184,7 @@ def test_warn_only_failsafes_change_nothing():
     assert told[-2:] == ["Emergency battery level, land now", "Geofence: 4.0 m from home (max 3 m)"]
 
 
-def test_arming_refused_as_px4_without_a_gcs_or_below_the_critical_level():
+def test_arming_refused_as_px4_without_a_gcs_below_the_critical_level_or_outside_the_fence():
     s = store(NAV_DLL_ACT=2)
     told: list[str] = []
     commander = Commander(s, lambda severity, text: told.append(text))
@@ -197,6 +197,13 @@ def test_arming_refused_as_px4_without_a_gcs_or_below_the_critical_level():
     assert commander.arm(0.0, estimate(0.0)) == M.MAV_RESULT_DENIED
     assert told[-1] == "Preflight Fail: battery level critical"
     assert commander.arm(0.0, estimate(0.0), force=True) == M.MAV_RESULT_ACCEPTED  # force skips the checks
+    commander.disarm(0.0)
+    pack.consumed_mah = 0.0
+    assert s.set("GF_MAX_HOR_DIST", 3)[0]
+    assert commander.arm(0.0, estimate(0.0, x=4.0)) == M.MAV_RESULT_DENIED
+    assert told[-1] == "Preflight Fail: Vehicle outside geofence"
+    assert s.set("GF_ACTION", 0)[0]
+    assert commander.arm(0.0, estimate(0.0, x=4.0)) == M.MAV_RESULT_ACCEPTED  # no fence action: no check
     assert s.set("NAV_DLL_ACT", 0)[0]
     commander.disarm(0.0)
     pack.consumed_mah = 0.0
