@@ -28,6 +28,7 @@ from autopilot.cascade import CascadeTarget, Table3Cascade
 from autopilot.commander import Commander, DemandKind
 from autopilot.commands import CommandHandler, Instant, LockstepControl
 from autopilot.estimator import GroundTruthEstimator
+from autopilot.failsafes import Failsafes
 from autopilot.links import Ids, Link
 from autopilot.lockstep import LockstepClient
 from autopilot.mission import MissionRunner
@@ -67,7 +68,7 @@ class FlightController:
                  system_id: int = 1, lockstep_wait_s: float = 0.0, lockstep_timeout_s: float = 2.0,
                  ground_truth_hz: float = 10.0, session=None, vehicle: str = "quad", spin_s: float = 0.0,
                  signing_key: SigningKey | None = None, signing_key_file: Path | None = None,
-                 realtime_sim: bool = False):
+                 realtime_sim: bool = False, battery_charge: float = 1.0):
         self.airframe = airframe
         self.params = params
         self.home = home
@@ -86,7 +87,9 @@ class FlightController:
         self.commander.sensors_ok = lambda: self.sim_watch.sensors_ok
         self.cascade = Table3Cascade(params, airframe)
         self.allocator = ThrustTorqueAllocator(airframe)
-        self.battery = Battery()
+        self.battery = Battery(initial_charge=battery_charge, min_charge=params["SIM_BAT_MIN_PCT"] / 100.0)
+        self.failsafes = Failsafes(params, self.battery)
+        self.commander.failsafes = self.failsafes
         self.mission = MissionRunner(params, home, self._item_reached)
         self.commander.mission = self.mission
         self.telemetry = Telemetry(system_id)
@@ -143,7 +146,8 @@ class FlightController:
     def snapshot(self) -> VehicleSnapshot:
         """The vehicle now, for telemetry."""
         return VehicleSnapshot(self.time_us, self.estimate, self.commander.view(), tuple(self.motor_percent),
-                               self.cascade_target, self.cascade.last, self.battery.reading(),
+                               self.cascade_target, self.cascade.last,
+                               self.battery.reading(self.failsafes.battery.level.charge_state),
                                self.mission.view(), self.home, self.load_percent, self.sim_watch.sensors_ok)
 
     def _item_reached(self, seq: int) -> None:
@@ -153,6 +157,8 @@ class FlightController:
     def _param_changed(self, name: str, value: float) -> None:
         if name == "QP_LINK_LAT_MS" and self.lockstep is not None:
             self.lockstep.latency_us = round(value * 1000)
+        elif name == "SIM_BAT_MIN_PCT":
+            self.battery.min_charge = value / 100.0
 
     # --- lockstep client ------------------------------------------------------------------------
     def register_lockstep_client(self, link: Link, addr: tuple[str, int], interval_us: int) -> int:
@@ -235,6 +241,9 @@ class FlightController:
                 self._forward(link, msg)
             elif kind == "SETUP_SIGNING":  # never forwarded: a key stays on the link it came by
                 self.signing.handle_setup(link, msg)
+            elif kind == "HEARTBEAT":
+                if msg.type == M.MAV_TYPE_GCS:  # what PX4 counts as a ground station (onboard ones do not)
+                    self.failsafes.data_link.gcs_heartbeat(self.t)
         except SetpointRejected as why:
             self._rejected_setpoints += 1
             self.notify_once(f"setpoint:{why}", M.MAV_SEVERITY_WARNING, f"Setpoint refused: {why}")

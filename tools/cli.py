@@ -72,6 +72,8 @@ def build_parser() -> Parser:
     f.add_argument("--quiet-gcs", action="store_true", help="GCS link sends HEARTBEAT only")
     f.add_argument("--signing-key", type=Path, metavar="FILE",
                    help="sign every MAVLink link with this key (quadpath keygen FILE)")
+    f.add_argument("--battery-charge", type=float, default=1.0, metavar="FRACTION",
+                   help="the battery's charge at start, 0..1 (default full)")
     f.add_argument("--json", type=Path, help="write the metrics JSON here")
     f.add_argument("--out", type=Path, help="run folder (logs, truth log); default runs/fly-<follower>")
 
@@ -90,6 +92,10 @@ def build_parser() -> Parser:
                    help="the autopilot's signing key file: every link enforces it (it need not exist yet: "
                         "a first SETUP_SIGNING is kept there)")
     u.add_argument("--zenoh-port", type=int, default=7447)
+    u.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="autopilot parameter at boot, e.g. NAV_DLL_ACT=2 (repeatable)")
+    u.add_argument("--battery-charge", type=float, default=1.0, metavar="FRACTION",
+                   help="the battery's charge at start, 0..1 (default full)")
     u.add_argument("--out", type=Path, default=Path("runs/up"), help="log folder")
 
     k = sub.add_parser("keygen", help="write a fresh MAVLink 2 signing key file (40 bytes, mode 0600)")
@@ -165,7 +171,8 @@ def cmd_fly(args) -> int:
                        follower_params=str(args.params.resolve()) if args.params else None,
                        follower_set=dict(args.set), path_set=path_set, gcs_streams=not args.quiet_gcs,
                        mission=str(args.mission) if args.mission else None, follower_timeout_s=args.follower_timeout,
-                       signing_key=str(args.signing_key) if args.signing_key else None)
+                       signing_key=str(args.signing_key) if args.signing_key else None,
+                       battery_charge=args.battery_charge)
     try:
         check_flight(cfg, explicit_laps=args.laps)
         load_key_file(cfg.signing_key)
@@ -173,6 +180,8 @@ def cmd_fly(args) -> int:
         return misuse(str(exc))
     if cfg.laps <= 0 or cfg.speed <= 0 or cfg.follower_timeout_s <= 0:
         return misuse("--laps, --speed and --follower-timeout must be positive")
+    if not 0.0 <= cfg.battery_charge <= 1.0:
+        return misuse("--battery-charge must be within 0..1")
     run_dir = args.out or Path("runs") / f"fly-{cfg.follower.replace(':', '-')}"
     print(f"quadpath fly: {cfg.follower} on the {cfg.path}, {cfg.laps:g} laps, "
           f"{'lockstep' if cfg.lockstep else 'real time'}, wind {cfg.wind}, seed {cfg.seed} -> {run_dir}",
@@ -347,6 +356,7 @@ def cmd_up(args) -> int:
         stack.start_sitl("--spawn", args.spawn, "--wind", args.wind, "--seed", str(args.seed),
                          "--airframe", args.airframe, *mode)
         extra = [a for e in args.endpoint for a in ("--endpoint", e)]
+        extra += [a for p in args.param for a in ("--param", p)] + ["--battery-charge", str(args.battery_charge)]
         if args.signing_key is not None:
             extra += ["--signing-key", str(args.signing_key.resolve())]
         stack.start_autopilot("--airframe", args.airframe, "--tlog", str(args.out / "gcs.tlog"), *extra)
