@@ -85,7 +85,11 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def write_summary(path: Path, fc: FlightController) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
+    client = fc.lockstep  # a client still registered at exit counts too
+    answered = fc.lockstep_answered + (client.answered if client is not None else 0)
+    misses = fc.lockstep_misses + (client.misses if client is not None else 0)
     summary = {"ticks": fc.costs.ticks, "tick_costs": fc.costs.summary(),
+               "lockstep": {"answered": answered, "misses": misses},
                "links": {ln.name: {"rx": ln.endpoint.rx_messages, "dropped": ln.endpoint.rx_dropped,
                                    "tx_datagrams": ln.endpoint.tx_messages} for ln in fc.links}}
     path.write_text(json.dumps(summary, indent=2))

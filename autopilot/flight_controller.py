@@ -91,6 +91,8 @@ class FlightController:
                                                 lambda: self.on_demand.build(M.MAVLINK_MSG_ID_MISSION_CURRENT))
         self.lockstep: LockstepClient | None = None
         self._lockstep_link: Link | None = None
+        self.lockstep_answered = 0  # over every client of the run (the summary's "lockstep")
+        self.lockstep_misses = 0
         self.time_us = 0
         self.last_tick_us: int | None = None
         self.pending_tick = None
@@ -165,6 +167,8 @@ class FlightController:
         self.lockstep, link = None, self._lockstep_link
         self._lockstep_link = None
         log.info("lockstep client left (%s): %d answers, %d misses", reason, client.answered, client.misses)
+        self.lockstep_answered += client.answered
+        self.lockstep_misses += client.misses
         for msg in client.drain():
             self._handle(link, msg, client.address)
 

@@ -40,6 +40,7 @@ class PacingStats:
     started_wall: float | None = None
     steps: int = 0
     resends: int = 0
+    resends_running: int = 0  # of those, after the autopilot's first answer: a stalled lockstep chain
     costs: TickCosts = field(default_factory=lambda: TickCosts(ACTIVITIES))
 
     def summary(self, sim: Simulation) -> dict:
@@ -52,6 +53,7 @@ class PacingStats:
             "realtime_factor": sim.t / wall if wall > 0 else None,
             "hil_steps": self.steps,
             "sensor_resends": self.resends,
+            "sensor_resends_running": self.resends_running,
             "physics_us_per_step": physics / sim.physics_per_hil if physics is not None else None,
             "tick_costs": costs,
         }
@@ -143,6 +145,8 @@ class HilServer:
                     log.warning("no HIL_ACTUATOR_CONTROLS for t=%.3f s: autopilot not answering", sim.t)
                     warned = True
                 self.stats.resends += 1
+                if self.stats.started_wall is not None:  # not the wait for the autopilot's first answer
+                    self.stats.resends_running += 1
                 link.send_frames(frames)  # the autopilot may have restarted or dropped a datagram
                 sent = time.perf_counter()
 

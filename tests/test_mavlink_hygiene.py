@@ -1,6 +1,7 @@
 """DESIGN §9 on the MAVLink links: malformed or truncated frames, bad CRCs, unknown ids, NaN/Inf and
 absurd values, floods.  Each is dropped or refused, the control loop keeps running and the vehicle
-keeps hovering; nothing leaves a traceback in the autopilot's log."""
+keeps hovering; nothing leaves a traceback in the autopilot's log.  The seeded fuzz of every kind at
+both links in OFFBOARD, and the lockstep flood, are in test_robustness.py."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import pytest
 
 from quadpath_interfaces.bus import open_session, query_json, sim_key
 from quadpath_interfaces.mavlink import mavlink as M
+from tests.hostile_frames import garbage
 from tests.mavlink_gcs import NAN, autopilot_log_clean, realtime_stack
 
 pytestmark = pytest.mark.integration
@@ -29,27 +31,13 @@ def holding(gcs, hover) -> bool:
     return math.hypot(x - hover[0], y - hover[1]) < 0.2 and abs(-z - 2.5) < 0.7
 
 
-def garbage(gcs, rng: random.Random) -> list[bytes]:
-    """Datagrams no valid sender would write, built from a real frame."""
-    frame = bytes(gcs.mav.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
-                  .pack(gcs.mav))
-    bad_crc = frame[:-1] + bytes([frame[-1] ^ 0xFF])
-    unknown_id = bytes([0xFD, 4, 0, 0, 7, 255, 190, 0x00, 0xFF, 0xFF]) + b"\x01\x02\x03\x04" + b"\x00\x00"
-    claims_more = bytes([0xFD, 255, 0, 0, 8, 255, 190, 76, 0, 0]) + b"\x00" * 20
-    signed_garbage = bytes([0xFD, 1, 0x01, 0, 9, 255, 190, 0, 0, 0, 0]) + bytes(15)
-    out = [frame[: len(frame) // 2], bad_crc, unknown_id, claims_more, signed_garbage, b"", b"\xfd", b"\xfe\x09"]
-    out += [bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 300))) for _ in range(50)]
-    out.append(bytes([0xFD]) * 500 + frame[:5])  # a frame cut by the next datagram
-    return out
-
-
 def test_malformed_and_absurd_input_is_refused_while_hovering(run_dir):
     rng = random.Random(4)
     with realtime_stack(run_dir) as (stack, gcs):
         gcs.take_off()
         hover = gcs.position
         bind = ("127.0.0.1", stack.ports.gcs_bind)
-        for datagram in garbage(gcs, rng):
+        for datagram in garbage(gcs.mav, rng):
             gcs.conn.port.sendto(datagram, bind)
         # the last one ended in a cut-off frame: the next datagram is still read on its own, at once
         assert gcs.result(M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE) == M.MAV_RESULT_ACCEPTED
@@ -101,7 +89,7 @@ def test_a_flood_neither_crashes_nor_stalls_the_control_loop(run_dir):
             gcs.take_off()
             hover = gcs.position
             bind = ("127.0.0.1", stack.ports.gcs_bind)
-            junk = garbage(gcs, rng)
+            junk = garbage(gcs.mav, rng)
             unknown = bytes(gcs.mav.command_long_encode(1, 1, 42424, 0, 0, 0, 0, 0, 0, 0, 0).pack(gcs.mav))
             listing = bytes(gcs.mav.param_request_list_encode(1, 1).pack(gcs.mav))
             sent, seen = 0, [sim_time()]
