@@ -95,6 +95,11 @@ def build_parser() -> Parser:
     b.add_argument("--extras", action="store_true",
                    help="also plain floats vs numpy physics, and NLGL with quiet GCS streams and sleep-only waits")
     b.add_argument("--out", type=Path, default=Path("runs/bench"))
+    b.add_argument("--soak", action="store_true",
+                   help="instead: one long lockstep flight (circle laps): memory per process, lockstep misses, "
+                        "the truth log complete")
+    b.add_argument("--sim-minutes", type=float, default=60.0, metavar="N",
+                   help="simulated minutes of the soak (default 60)")
 
     e = sub.add_parser("experiment", help="the paper's campaigns (Tables 6-7, Figs 7-14), or the leaderboard")
     e.add_argument("campaign", choices=("steady", "transient-x", "transient-yaw", "wind", "evidence", "all",
@@ -122,6 +127,10 @@ def main(argv=None) -> int:
 
             return print_catalogue()
         if args.command == "bench":
+            if args.soak:
+                from tools.soak import run_soak
+
+                return run_soak(args)
             from tools.bench import run_bench
 
             return run_bench(args)

@@ -73,8 +73,11 @@ def expected_sim_time(cfg: FlightConfig) -> float:
     return 60.0 + cfg.laps * lap_m / 0.45 + 40.0
 
 
-def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | None = None) -> dict:
-    """Fly once; returns the metrics dictionary (also written to run_dir/metrics.json)."""
+def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | None = None, monitor=None) -> dict:
+    """Fly once; returns the metrics dictionary (also written to run_dir/metrics.json).
+
+    ``monitor(stack)``, if given, makes a watcher of the running stack (``poll()`` a few times a wall
+    second, ``close()`` at the end), as ``quadpath bench --soak`` samples the processes' memory."""
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.json").write_text(json.dumps(asdict(cfg), indent=2))
@@ -119,7 +122,7 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
         for key, value in cfg.path_set.items():
             g_args += ["--path-set", f"{key}={_text(value)}"]
         guidance = stack.start_guidance(*g_args)
-        watcher = ProgressWatcher(stack, progress) if progress else None
+        watchers = ([ProgressWatcher(stack, progress)] if progress else []) + ([monitor(stack)] if monitor else [])
         try:
             while guidance.running():
                 if time.perf_counter() - t0 > wall_limit:
@@ -131,13 +134,13 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
                     if guidance.wait(GUIDANCE_GRACE_S) is None:
                         log.error("a process of the stack stopped during the flight")
                     break
-                if watcher:
+                for watcher in watchers:
                     watcher.poll()
                 guidance.wait(0.2)
             guidance_rc = guidance.wait(0.0)
             stack.processes["sitl"].wait(10.0)  # it ends the log 1 s (simulated) after the disarm
         finally:
-            if watcher:
+            for watcher in watchers:
                 watcher.close()
     wall = time.perf_counter() - t0
     if guidance_rc != 0:
