@@ -23,7 +23,7 @@ ALLOWED = {
     LAUNCHER: {LAUNCHER, SHARED, *PROGRAMS},
 }
 STARTS_PROCESSES = ("tools.flight", "tools.launch", "tools.experiments", "tools.pool", "tools.campaign",
-                    "tools.bench", "subprocess", "quadpath_stack")
+                    "tools.bench", "tools.soak", "subprocess", "quadpath_stack")
 
 
 def project_imports(root: Path, package: str) -> list[tuple[str, int, str]]:
@@ -77,7 +77,8 @@ def test_the_guard_catches_a_program_importing_another(tmp_path):
 
 #: words whose presence in a test (or what it uses) means processes start; "['fly'" is the CLI's fly, unparsed
 STARTER_WORDS = ("fly(", "Stack(", "run_campaigns(", "run_leaderboard(", "StackPool(", "CampaignStack(",
-                 "realtime_stack(", "quadpath_stack", "subprocess", "Popen(", "stack_with", "['fly'")
+                 "realtime_stack(", "quadpath_stack", "subprocess", "Popen(", "stack_with", "['fly'",
+                 "soak_flight(")
 
 
 def integration_marks(test_file: Path) -> tuple[bool, set[str]]:

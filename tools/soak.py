@@ -169,7 +169,7 @@ def soak_flight(sim_minutes: float, out_dir: Path) -> dict:
     }
 
 
-def judge(result: dict) -> list[str]:
+def soak_verdict(result: dict) -> list[str]:
     """What went wrong, for people (empty: the soak held)."""
     problems = []
     if not result["completed"]:
@@ -198,7 +198,7 @@ def print_soak(result: dict) -> None:
     verdict = "complete" if tr["complete"] else "INCOMPLETE"
     print(f"truth log: {tr['rows']} rows for {tr['hil_steps']} HIL steps, t {tr['first_t_s']:.3f} → "
           f"{tr['last_t_s']:.3f} s, {tr['gaps']} gaps, {tr['not_increasing']} not increasing: {verdict}")
-    for problem in judge(result):
+    for problem in soak_verdict(result):
         print(f"FAILED: {problem}")
 
 
@@ -208,4 +208,4 @@ def run_soak(args) -> int:
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))
-    return 1 if judge(result) else 0
+    return 1 if soak_verdict(result) else 0
