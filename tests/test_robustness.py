@@ -4,7 +4,10 @@
   OFFBOARD on a valid setpoint stream: it stays armed, in OFFBOARD, at its hover point, answers a
   command, and no process logs a traceback;
 * a lockstep flight flooded with 10k inert datagrams a second: no lockstep answer missed, and the
-  very same truth log, byte for byte, as the same flight without the flood.
+  very same truth log, byte for byte, as the same flight without the flood.  The autopilot spends
+  about 100 µs on each such datagram, so on a busy machine it does not read them all: the kernel
+  drops the rest (mostly on the GCS link, read at most MAX_DATAGRAMS_PER_READ a loop), and the
+  lockstep must hold all the same.
 
 ``QUADPATH_FUZZ_SEED=N`` replays the fuzz with another seed; a failure names the seed it ran."""
 
@@ -25,7 +28,7 @@ from quadpath_interfaces.mavlink import LOOPBACK
 from quadpath_interfaces.mavlink import mavlink as M
 from quadpath_interfaces.px4 import FlightMode
 from tests.hostile_frames import POSITION_MASK, HostileFrames
-from tests.mavlink_gcs import Gcs, realtime_stack
+from tests.mavlink_gcs import Gcs, realtime_stack, wall_bound
 from tools.flight import FlightConfig, fly
 from tools.launch import StackPorts
 
@@ -33,14 +36,16 @@ pytestmark = pytest.mark.integration
 
 FUZZ_SEED = int(os.environ.get("QUADPATH_FUZZ_SEED", "20261216"))
 FUZZ_FRAMES = 24_000  # both links together (the issue asks for at least 20k)
-FUZZ_DATAGRAMS_PER_S = 3_000  # wall: what the autopilot reads at 5× real time without the kernel dropping any
+FUZZ_DATAGRAMS_PER_SIM_S = 600  # ~2.4 a HIL tick: 3000 a wall second at 5× real time
 SETPOINT_PERIOD_S = 0.02  # wall, the companion's hover stream: 10 Hz of simulated time at 5×
 HOVER_TOLERANCE_M = 0.3
+HANG_GUARD_SPEED = 1.0  # the wall bounds of the simulated-time waits: a busy machine runs the 5× stack at 1×
 SETTLED_M = 0.15  # the hold reached before the fuzz starts (the take-off overshoots by ~0.55 m)
 ARRIVED = 0.9  # share of the frames sent that the autopilot must have read (rx + dropped): no kernel drops to speak of
 
 FLOOD_DATAGRAMS_PER_S = 10_000  # both links together, wall
 FLOOD_POOL = 4_000  # distinct inert datagrams, sent round and round
+FLOOD_REACHED = 20_000  # pieces of junk the autopilot must have read and dropped on each link
 FLOOD_FLIGHT = FlightConfig(follower="nlgl", laps=0.1, gcs_streams=False)
 REGISTERED = "lockstep client"  # the autopilot's log line once the guidance registered (and latched the API link)
 
@@ -84,18 +89,21 @@ class HoverStream(threading.Thread):
         self.client.close()
 
 
-def paced_send(sock: socket.socket, datagrams: list[tuple[tuple[str, int], bytes]], per_s: float,
-               between=None) -> None:
-    """Send (address, datagram) pairs at ``per_s`` a wall second, calling ``between()`` every 10 ms."""
-    start, i = time.monotonic(), 0
+def paced_send(sock: socket.socket, datagrams: list[tuple[tuple[str, int], bytes]], gcs: Gcs,
+               per_sim_s: float) -> None:
+    """Send (address, datagram) pairs at ``per_sim_s`` a *simulated* second, read off the vehicle's
+    telemetry: a starved autopilot slows simulated time, and the fuzz with it, so every frame is read
+    (none lost in the kernel) on a busy machine too."""
+    start_ms, i = gcs.sim_ms, 0
+    wall_end = time.monotonic() + wall_bound(len(datagrams) / per_sim_s, speed=HANG_GUARD_SPEED)
     while i < len(datagrams):
-        due = min(len(datagrams), int((time.monotonic() - start) * per_s) + 1)
+        gcs.drain()
+        due = min(len(datagrams), int((gcs.sim_ms - start_ms) * 1e-3 * per_sim_s) + 1)
         for address, datagram in datagrams[i:due]:
             sock.sendto(datagram, address)
         i = max(i, due)
-        if between is not None:
-            between()
-        time.sleep(0.01)
+        assert time.monotonic() < wall_end, f"simulated time stood still in the fuzz: {i} of {len(datagrams)} sent"
+        time.sleep(0.005)
 
 
 def test_seeded_fuzz_at_both_links_while_hovering_in_offboard(run_dir):
@@ -113,7 +121,7 @@ def test_seeded_fuzz_at_both_links_while_hovering_in_offboard(run_dir):
         try:
             gcs.pump(0.5)  # a few setpoints first: OFFBOARD needs a live stream
             assert gcs.set_mode(FlightMode.OFFBOARD) == M.MAV_RESULT_ACCEPTED, gcs.texts[-3:]
-            assert gcs.wait_sim(lambda g: math.dist(g.position, hover) < SETTLED_M, 40.0), \
+            assert gcs.wait_sim(lambda g: math.dist(g.position, hover) < SETTLED_M, 40.0, HANG_GUARD_SPEED), \
                 f"never settled at {hover}: {gcs.position}"
             attitude = gcs.last.get("ATTITUDE")
             frames = HostileFrames(rng, (*hover, attitude.yaw if attitude else 0.0))
@@ -124,9 +132,9 @@ def test_seeded_fuzz_at_both_links_while_hovering_in_offboard(run_dir):
                 name = rng.choice(("gcs", "api"))
                 plan.append((links[name], datagram))
                 sent[name] += 1
-            paced_send(fuzzer, plan, FUZZ_DATAGRAMS_PER_S, between=gcs.drain)
+            paced_send(fuzzer, plan, gcs, FUZZ_DATAGRAMS_PER_SIM_S)
 
-            gcs.sleep_sim(2.0)
+            gcs.sleep_sim(2.0, HANG_GUARD_SPEED)
             assert gcs.armed, f"disarmed by the fuzz; {seed}; texts {gcs.texts[-5:]}"
             assert gcs.custom_mode == FlightMode.OFFBOARD, f"left OFFBOARD ({gcs.custom_mode:#x}); {seed}"
             off = math.dist(gcs.position, hover)
@@ -205,9 +213,8 @@ def test_a_lockstep_flight_under_a_flood_flies_bit_identically(tmp_path):
     assert flooder.duration_s > 5.0 and sent >= 0.95 * FLOOD_DATAGRAMS_PER_S * flooder.duration_s, \
         f"the flood fell short: {sent} datagrams in {flooder.duration_s:.1f} s"
     ap = summary(flooded, "autopilot")
-    read = read_by_link(ap)
-    for name, n in zip(("gcs", "api"), flooder.sent):  # each inert datagram is at least one read piece
-        assert read[name] >= ARRIVED * n, f"{name}: the autopilot read {read[name]} of {n} datagrams"
+    for name, link in ap["links"].items():  # it reached both links (the kernel drops what is not read in time)
+        assert link["dropped"] >= FLOOD_REACHED, f"{name}: {link} of {flooder.sent} datagrams sent"
     assert ap["lockstep"]["misses"] == 0 and ap["lockstep"]["answered"] > 0, ap["lockstep"]
     assert summary(flooded, "sitl")["sensor_resends_running"] == 0  # the chain never stalled a second
     assert (flooded / "truth.bin").read_bytes() == (quiet / "truth.bin").read_bytes()
