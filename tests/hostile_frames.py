@@ -1,12 +1,13 @@
 """Datagrams no well-behaved MAVLink sender writes, for the robustness tests (test_mavlink_hygiene,
 test_robustness).  Everything comes from a seeded ``random.Random``, so a failing run replays exactly.
 
-Two families:
+Three families, each containing the one before:
 
-* **inert** (``HostileFrames.inert``): nothing the autopilot may act on or answer — random bytes,
-  truncated frames, wrong CRCs, flipped bits, unknown message ids, MAVLink 1 frames, well-formed
-  commands, setpoints and parameter writes for another system or component.  A lockstep flight
-  flooded with them must fly bit-identically.
+* **junk** (``HostileFrames.junk``): no valid frame at all — random bytes, truncated frames, wrong
+  CRCs, flipped bits, unknown message ids.
+* **inert** (``HostileFrames.inert``): nothing the autopilot may act on or answer — junk, MAVLink 1
+  frames, well-formed commands, setpoints and parameter writes for another system or component.  A
+  lockstep flight flooded with it must fly bit-identically.
 * **hostile** (``HostileFrames.hostile``): the inert kinds plus frames *for us* whose content is
   non-finite: NaN/Inf in setpoints (built on the hover setpoint, so one that is legitimately taken —
   NaN means "not commanded" — still holds the hover), commands with an infinite parameter or
@@ -74,8 +75,8 @@ class HostileFrames:
         self.hover = hover
         self.mav = mav or encoder()
         self.counts: dict[str, int] = {}
-        self._inert = (self.random_bytes, self.truncated, self.wrong_crc, self.flipped_bit, self.unknown_id,
-                       self.mavlink1, self.misaddressed, self.misaddressed)
+        self._junk = (self.random_bytes, self.truncated, self.wrong_crc, self.flipped_bit, self.unknown_id)
+        self._inert = self._junk + (self.mavlink1, self.misaddressed, self.misaddressed)
         self._for_us = (self.nonfinite_setpoint, self.nonfinite_actuators, self.nonfinite_command,
                         self.unset_marker_command, self.nonfinite_param_set, self.unreadable_param_set)
 
@@ -85,16 +86,21 @@ class HostileFrames:
         return {kind.__name__ for kind in self._inert + self._for_us}
 
     # --- the two families -------------------------------------------------------------------------
+    def junk(self) -> bytes:
+        """Not a valid frame at all: nothing in it decodes."""
+        return self._pick(self._junk)
+
     def inert(self) -> bytes:
         return self._pick(self._inert)
 
     def hostile(self) -> bytes:
         return self._pick(self._inert + self._for_us)
 
-    def datagrams(self, frames: int, hostile: bool = True) -> list[bytes]:
-        """``frames`` frames (or pieces of junk) in datagrams of one to four: several in one datagram
-        also tests that a bad one does not take its neighbours with it."""
-        make = self.hostile if hostile else self.inert
+    def datagrams(self, frames: int, family: str = "hostile") -> list[bytes]:
+        """``frames`` frames (or pieces of junk) of a family ("junk", "inert" or "hostile") in
+        datagrams of one to four: several in one datagram also tests that a bad one does not take its
+        neighbours with it."""
+        make = {"junk": self.junk, "inert": self.inert, "hostile": self.hostile}[family]
         out, left = [], frames
         while left > 0:
             n = 1 if self.rng.random() < 0.8 else min(left, self.rng.randint(2, 4))

@@ -69,10 +69,12 @@ class Gcs:
             self._note(msg)
         return msg
 
-    def drain(self) -> None:
-        """Read what is waiting, without blocking."""
-        while (msg := self.conn.recv_match(blocking=False)) is not None:
+    def drain(self, at_most: int | None = None) -> None:
+        """Read what is waiting (or ``at_most`` messages of it), without blocking."""
+        read = 0
+        while (at_most is None or read < at_most) and (msg := self.conn.recv_match(blocking=False)) is not None:
             self._note(msg)
+            read += 1
 
     def pump(self, wall_s: float) -> None:
         end = time.monotonic() + wall_s

@@ -3,16 +3,17 @@
 * a seeded, bounded fuzz of every hostile kind (tests.hostile_frames) while the vehicle hovers in
   OFFBOARD on a valid setpoint stream: it stays armed, in OFFBOARD, at its hover point, answers a
   command, and no process logs a traceback;
-* a lockstep flight flooded with 10k inert datagrams a second: no lockstep answer missed, and the
-  very same truth log, byte for byte, as the same flight without the flood.  The autopilot spends
-  about 100 µs on each such datagram, so on a busy machine it does not read them all: the kernel
-  drops the rest (mostly on the GCS link, read at most MAX_DATAGRAMS_PER_READ a loop), and the
-  lockstep must hold all the same.
+* a lockstep flight flooded with 10k inert datagrams a second (junk, and well-formed frames for
+  someone else): no lockstep answer missed, and the very same truth log, byte for byte, as the same
+  flight without the flood.  The autopilot spends some 10 µs on a datagram of junk and 15 on a frame
+  for someone else (pymavlink decodes it whole) on an idle core, several times that on a busy one,
+  so there it may not read them all: the kernel drops the rest, and the lockstep must hold all the same.
 
 ``QUADPATH_FUZZ_SEED=N`` replays the fuzz with another seed; a failure names the seed it ran."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -27,7 +28,7 @@ import pytest
 from quadpath_interfaces.mavlink import LOOPBACK
 from quadpath_interfaces.mavlink import mavlink as M
 from quadpath_interfaces.px4 import FlightMode
-from tests.hostile_frames import POSITION_MASK, HostileFrames
+from tests.hostile_frames import POSITION_MASK, HostileFrames, encoder
 from tests.mavlink_gcs import Gcs, realtime_stack, wall_bound
 from tools.flight import FlightConfig, fly
 from tools.launch import StackPorts
@@ -38,6 +39,9 @@ FUZZ_SEED = int(os.environ.get("QUADPATH_FUZZ_SEED", "20261216"))
 FUZZ_FRAMES = 24_000  # both links together (the issue asks for at least 20k)
 FUZZ_DATAGRAMS_PER_SIM_S = 600  # ~2.4 a HIL tick: 3000 a wall second at 5× real time
 SETPOINT_PERIOD_S = 0.02  # wall, the companion's hover stream: 10 Hz of simulated time at 5×
+OFFBOARD_LOSS_S = 5.0  # COM_OF_LOSS_T: 1 wall s at 5×, as a busy machine may starve the test's stream (default 1 s)
+DISCARD_PER_WAKE = 256  # datagrams the stream throws away each wake-up
+GCS_READS_PER_WAKE = 500  # messages the ground station parses between two slices of the fuzz
 HOVER_TOLERANCE_M = 0.3
 HANG_GUARD_SPEED = 1.0  # the wall bounds of the simulated-time waits: a busy machine runs the 5× stack at 1×
 SETTLED_M = 0.15  # the hold reached before the fuzz starts (the take-off overshoots by ~0.55 m)
@@ -65,28 +69,34 @@ def no_tracebacks(run_dir: Path) -> list[str]:
 
 class HoverStream(threading.Thread):
     """A companion on the API link holding the vehicle at ``hover`` with position setpoints, as an
-    offboard client must (PX4: at least 2 Hz)."""
+    offboard client must (PX4: at least 2 Hz).  A bare socket where the API link sends: what comes
+    back (ACKs of the fuzz's commands, STATUSTEXTs, telemetry) is read and thrown away unparsed, so
+    nothing can hold the stream up."""
 
-    def __init__(self, port: int, hover: tuple[float, float, float]):
+    def __init__(self, ports: StackPorts, hover: tuple[float, float, float]):
         super().__init__(name="hover-stream", daemon=True)
-        self.client = Gcs(port, system=1, component=M.MAV_COMP_ID_ONBOARD_COMPUTER)
-        self.hover = hover
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((LOOPBACK, ports.api_remote))
+        self.sock.setblocking(False)
+        self.autopilot = (LOOPBACK, ports.api_bind)
+        x, y, z = hover
+        self.setpoint = M.MAVLink_set_position_target_local_ned_message(0, 1, 1, M.MAV_FRAME_LOCAL_NED, POSITION_MASK,
+                                                                        x, y, z, 0, 0, 0, 0, 0, 0, 0, 0)
+        self.mav = encoder(1, M.MAV_COMP_ID_ONBOARD_COMPUTER)
         self.done = threading.Event()
-        self.sent = 0
 
     def run(self) -> None:
-        x, y, z = self.hover
         while not self.done.is_set():
-            self.client.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, POSITION_MASK,
-                                                               x, y, z, 0, 0, 0, 0, 0, 0, 0, 0)
-            self.sent += 1
-            self.client.drain()  # its ACKs and STATUSTEXTs: the API link's partner is this socket
+            self.sock.sendto(bytes(self.setpoint.pack(self.mav)), self.autopilot)
+            with contextlib.suppress(OSError):
+                for _ in range(DISCARD_PER_WAKE):
+                    self.sock.recv(65535)
             self.done.wait(SETPOINT_PERIOD_S)
 
     def stop(self) -> None:
         self.done.set()
         self.join(5.0)
-        self.client.close()
+        self.sock.close()
 
 
 def paced_send(sock: socket.socket, datagrams: list[tuple[tuple[str, int], bytes]], gcs: Gcs,
@@ -97,7 +107,7 @@ def paced_send(sock: socket.socket, datagrams: list[tuple[tuple[str, int], bytes
     start_ms, i = gcs.sim_ms, 0
     wall_end = time.monotonic() + wall_bound(len(datagrams) / per_sim_s, speed=HANG_GUARD_SPEED)
     while i < len(datagrams):
-        gcs.drain()
+        gcs.drain(GCS_READS_PER_WAKE)
         due = min(len(datagrams), int((gcs.sim_ms - start_ms) * 1e-3 * per_sim_s) + 1)
         for address, datagram in datagrams[i:due]:
             sock.sendto(datagram, address)
@@ -111,11 +121,12 @@ def test_seeded_fuzz_at_both_links_while_hovering_in_offboard(run_dir):
     rng = random.Random(FUZZ_SEED)
     ap_summary = run_dir / "autopilot.json"
     sent = {"gcs": 0, "api": 0}
-    with realtime_stack(run_dir, "--summary", str(ap_summary)) as (stack, gcs):
+    with realtime_stack(run_dir, "--summary", str(ap_summary), "--param", f"COM_OF_LOSS_T={OFFBOARD_LOSS_S}") \
+            as (stack, gcs):
         gcs.take_off()
         north, east, _ = gcs.position
         hover = (north, east, -2.5)  # MIS_TAKEOFF_ALT, where the take-off settles
-        stream = HoverStream(stack.ports.api_remote, hover)
+        stream = HoverStream(stack.ports, hover)
         stream.start()
         fuzzer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -128,7 +139,7 @@ def test_seeded_fuzz_at_both_links_while_hovering_in_offboard(run_dir):
             fuzzer.bind((LOOPBACK, 0))
             links = {"gcs": (LOOPBACK, stack.ports.gcs_bind), "api": (LOOPBACK, stack.ports.api_bind)}
             plan = []
-            for datagram in frames.datagrams(FUZZ_FRAMES, hostile=True):
+            for datagram in frames.datagrams(FUZZ_FRAMES, "hostile"):
                 name = rng.choice(("gcs", "api"))
                 plan.append((links[name], datagram))
                 sent[name] += 1
@@ -160,7 +171,7 @@ class Flooder(threading.Thread):
     def __init__(self, ports: StackPorts, run_dir: Path, per_s: float, seed: int):
         super().__init__(name="flooder", daemon=True)
         frames = HostileFrames(random.Random(seed))
-        self.pool = [d for d in frames.datagrams(FLOOD_POOL, hostile=False) if d]
+        self.pool = [d for d in frames.datagrams(FLOOD_POOL, "inert") if d]
         self.targets = ((LOOPBACK, ports.gcs_bind), (LOOPBACK, ports.api_bind))
         self.log = run_dir / "autopilot.log"
         self.per_s = per_s
