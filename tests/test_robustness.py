@@ -118,6 +118,7 @@ def paced_send(sock: socket.socket, datagrams: list[tuple[tuple[str, int], bytes
 
 def test_seeded_fuzz_at_both_links_while_hovering_in_offboard(run_dir):
     seed = f"fuzz seed {FUZZ_SEED} (QUADPATH_FUZZ_SEED={FUZZ_SEED} replays it)"
+    print(seed)  # pytest shows it with any failure, an unexpected exception included
     rng = random.Random(FUZZ_SEED)
     ap_summary = run_dir / "autopilot.json"
     sent = {"gcs": 0, "api": 0}
