@@ -49,6 +49,7 @@ class PacingStats:
     started_wall: float | None = None
     steps: int = 0
     resends: int = 0
+    resends_running: int = 0  # of those, after the autopilot's first answer: a stalled lockstep chain
     costs: TickCosts = field(default_factory=lambda: TickCosts(ACTIVITIES))
 
     def summary(self, sim: Simulation) -> dict:
@@ -61,6 +62,7 @@ class PacingStats:
             "realtime_factor": sim.t / wall if wall > 0 else None,
             "hil_steps": self.steps,
             "sensor_resends": self.resends,
+            "sensor_resends_running": self.resends_running,
             "physics_us_per_step": physics / sim.physics_per_hil if physics is not None else None,
             "tick_costs": costs,
         }
@@ -154,6 +156,8 @@ class HilServer:
             now = time.perf_counter()
             if now - sent >= self.reply_timeout:
                 self.stats.resends += 1
+                if self.stats.started_wall is not None:  # not the wait for the autopilot's first answer
+                    self.stats.resends_running += 1
                 link.send_frames(frames)  # the autopilot may have restarted or dropped a datagram
                 sent = now
                 if not held and not lost and self._heartbeat_wall > asked:

@@ -76,8 +76,11 @@ def expected_sim_time(cfg: FlightConfig) -> float:
     return 60.0 + cfg.laps * lap_m / 0.45 + 40.0
 
 
-def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | None = None) -> dict:
-    """Fly once; returns the metrics dictionary (also written to run_dir/metrics.json)."""
+def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | None = None, monitor=None) -> dict:
+    """Fly once; returns the metrics dictionary (also written to run_dir/metrics.json).
+
+    ``monitor(stack)``, if given, makes a watcher of the running stack (``poll()`` a few times a wall
+    second, ``close()`` at the end), as ``quadpath bench --soak`` samples the processes' memory."""
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.json").write_text(json.dumps(asdict(cfg), indent=2))
@@ -129,7 +132,7 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
             g_args += ["--path-set", f"{key}={_text(value)}"]
         guidance = stack.start_guidance(*g_args)
         guidance.run_ends = frozenset({0, 1})  # its flight is over: flown (0) or failed and told why (1)
-        watcher = ProgressWatcher(stack, progress) if progress else None
+        watchers = ([ProgressWatcher(stack, progress)] if progress else []) + ([monitor(stack)] if monitor else [])
         try:
             while guidance.running():
                 if (dead := stack.casualty()) is not None:
@@ -144,7 +147,7 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
                     if guidance.wait(GUIDANCE_GRACE_S) is None:
                         log.error("the simulator ended the run; the guidance did not")
                     break
-                if watcher:
+                for watcher in watchers:
                     watcher.poll()
                 guidance.wait(0.2)
             if casualty_report is None and (dead := stack.casualty()) is not None:  # at the very end
@@ -152,7 +155,7 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
             guidance_rc = guidance.wait(0.0)
             sitl.wait(10.0)  # it ends the log 1 s (simulated) after the disarm
         finally:
-            if watcher:
+            for watcher in watchers:
                 watcher.close()
     wall = time.perf_counter() - t0
     if guidance_rc != 0 and casualty_report is None:
