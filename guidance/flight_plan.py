@@ -401,6 +401,6 @@ def flight_record(plan: PathFlight | AirborneRun, follower_ref: str, path_ref: s
         rate_hz=rate_hz, lockstep=lockstep, phase=plan.phase.value, laps=plan.laps,
         duration_s=getattr(plan, "duration", None), failure=plan.log.failure, params=dict(f.params),
         variants=f.variants(), events=dict(plan.log.events), lap_times=list(plan.follow.lap_times),
-        samples=plan.log.samples, compute=ComputeSummary.of(plan.follow.compute_ns),
+        samples=plan.log.samples, compute=ComputeSummary.of_tally(plan.follow.compute),
         gamma_final=gamma if isinstance(gamma, (int, float)) and math.isfinite(gamma) else None,
         follower_output=f.output.value, tick_costs=tick_costs or {})

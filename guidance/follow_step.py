@@ -16,6 +16,7 @@ from contextlib import nullcontext
 
 from guidance.followers.base import Follower, FollowerError
 from guidance.watchdog import CallHung
+from quadpath_interfaces.flight_record import ComputeTally
 from quadpath_interfaces.records import VehicleState
 
 
@@ -30,7 +31,7 @@ class FollowStep:
         self.lap_gamma = lap_gamma
         self.expected = follower.output.record_type
         self.watchdog = watchdog
-        self.compute_ns: list[int] = []
+        self.compute = ComputeTally()  # constant memory, however long the flight
         self.lap_times: list[float] = []
 
     def _guard(self, what: str):
@@ -59,7 +60,7 @@ class FollowStep:
             raise FollowerFault(f"{hung}") from None
         except Exception as exc:
             raise FollowerFault(f"{f.name}.update() raised {type(exc).__name__}: {exc}") from None
-        self.compute_ns.append(time.perf_counter_ns() - t0)
+        self.compute.add(time.perf_counter_ns() - t0)
         if not isinstance(setpoint, self.expected):
             raise FollowerFault(f"{f.name}.update() returned {type(setpoint).__name__}, expected "
                                 f"{self.expected.__name__} (its output is {f.output.value})")

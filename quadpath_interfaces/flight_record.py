@@ -38,6 +38,39 @@ class PathSpec:
                    float(d.get("run_out_m") or 0.0))
 
 
+class ComputeTally:
+    """The follower's call costs in constant memory: the count, sum and maximum exactly, the median
+    and p99 from a histogram of bins ``BIN_RATIO`` wide (to within half a bin, 0.5 %).  A list of
+    every call's cost grew the guidance by ~7 MB per simulated hour at 50 Hz (the one-hour soak)."""
+
+    BIN_RATIO = 1.01
+    _BINS_PER_E = 1.0 / math.log(BIN_RATIO)
+
+    def __init__(self):
+        self.calls = 0
+        self.total_ns = 0
+        self.max_ns = 0
+        self.bins: dict[int, int] = {}  # bin k holds costs in [BIN_RATIO**k, BIN_RATIO**(k+1)) ns
+
+    def add(self, ns: int) -> None:
+        self.calls += 1
+        self.total_ns += ns
+        if ns > self.max_ns:
+            self.max_ns = ns
+        k = int(math.log(ns) * self._BINS_PER_E) if ns > 1 else 0
+        self.bins[k] = self.bins.get(k, 0) + 1
+
+    def quantile_ns(self, rank: int) -> float:
+        """The cost of the call of this rank (0 = cheapest) in sorted order: its bin's geometric
+        middle, never above the largest cost seen."""
+        seen = 0
+        for k in sorted(self.bins):
+            seen += self.bins[k]
+            if seen > rank:
+                return min(self.BIN_RATIO ** (k + 0.5), float(self.max_ns))
+        return float(self.max_ns)
+
+
 @dataclass(frozen=True)
 class ComputeSummary:
     """The follower's ``update`` cost per call, wall clock (µs)."""
@@ -55,6 +88,15 @@ class ComputeSummary:
             return cls()
         n = len(ns)
         return cls(n, sum(ns) / n / 1e3, ns[n // 2] / 1e3, ns[min(int(n * 0.99), n - 1)] / 1e3, ns[-1] / 1e3)
+
+    @classmethod
+    def of_tally(cls, tally: ComputeTally) -> ComputeSummary:
+        """The same figures from a ``ComputeTally`` (the same ranks as ``of``; median and p99 to 0.5 %)."""
+        n = tally.calls
+        if not n:
+            return cls()
+        return cls(n, tally.total_ns / n / 1e3, tally.quantile_ns(n // 2) / 1e3,
+                   tally.quantile_ns(min(int(n * 0.99), n - 1)) / 1e3, tally.max_ns / 1e3)
 
 
 @dataclass(frozen=True)

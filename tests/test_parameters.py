@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 try:
@@ -25,7 +26,7 @@ from guidance.registry import (
     make_follower,
 )
 from quadpath_interfaces.airframe import load_airframe
-from quadpath_interfaces.flight_record import ComputeSummary, FlightRecord, PathSpec
+from quadpath_interfaces.flight_record import ComputeSummary, ComputeTally, FlightRecord, PathSpec
 
 SCHEMA = (Param("gain", 1.0, above=0.0, maximum=10.0), Param("mode", "fast", choices=("fast", "slow")),
           Param("count", 3, minimum=1), Param("on", True), Param("points", [[0.0, 0.0, 1.0]], kind="points"))
@@ -154,6 +155,24 @@ def test_references_that_name_nothing_are_refused():
     with pytest.raises(RegistryError, match="returned float, not a guidance.api.Path"):
         build_path("tests.test_parameters:make_a_number", {"x": 4.0})
     assert follower_class("guidance.followers.nlgl:Nlgl") is follower_class("nlgl")
+
+
+def test_the_compute_tally_gives_the_exact_summary_to_half_a_percent_in_constant_memory():
+    """The guidance's per-call costs: count, mean and max exact; median and p99 within 0.5 % of the
+    sorted list's (the same ranks); a few hundred counters for any number of calls."""
+    rng = np.random.default_rng(5)
+    costs = [int(v) for v in rng.lognormal(math.log(250_000), 0.4, 200_000)] + [1, 40_000_000]
+    tally = ComputeTally()
+    for ns in costs:
+        tally.add(ns)
+    exact, approx = ComputeSummary.of(costs), ComputeSummary.of_tally(tally)
+    assert approx.calls == exact.calls == len(costs)
+    assert approx.mean_us == pytest.approx(exact.mean_us, rel=1e-12)
+    assert approx.max_us == exact.max_us == 40_000.0
+    assert approx.median_us == pytest.approx(exact.median_us, rel=0.005)
+    assert approx.p99_us == pytest.approx(exact.p99_us, rel=0.005)
+    assert len(tally.bins) < 1000  # 1 ns .. 40 ms is 1760 bins of 1 %; what was seen is far fewer
+    assert ComputeSummary.of_tally(ComputeTally()) == ComputeSummary()
 
 
 def test_the_flight_record_round_trips(tmp_path):
