@@ -5,10 +5,10 @@ The costliest test of the suite (about two wall minutes): deselect it with ``-m 
 
 The memory bound, per process, over the laps after a minute of warm-up (about 3.8 simulated
 minutes, 57 000 HIL steps): less than MAX_GROWTH_MB and MAX_GROWTH_PERCENT.  What may grow is small
-and known — the guidance keeps every follower call's duration for the record's percentiles (about
-32 B at 50 Hz: 0.4 MB here) and Python's allocator takes memory in arenas of up to 1 MB — while a
+and known — Python's allocator takes memory in arenas of up to 1 MB (the guidance's per-call costs
+live in a constant-size histogram, ``ComputeTally``; a list of them grew 0.4 MB here) — while a
 leak of one small object (a float with its list slot, ~90 B) per HIL step would grow 5 MB, and of
-anything per datagram more.  Measured on the 2-core machine: 0.38 MB (the guidance), 0 (sitl, autopilot)."""
+anything per datagram more.  Measured on the 2-core machine: 0.05 MB (the guidance), 0 (sitl, autopilot)."""
 
 from __future__ import annotations
 
