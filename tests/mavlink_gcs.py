@@ -209,3 +209,19 @@ def realtime_stack(run_dir, *autopilot_args: str, speed: float = SPEED):
 def autopilot_log_clean(stack) -> bool:
     """No traceback in the autopilot's log: nothing it received crashed a handler."""
     return "Traceback" not in stack.processes["autopilot"].log_path.read_text()
+
+
+def gcs_statustexts(tlog) -> list[str]:
+    """Every STATUSTEXT the GCS link sent (tlog), chunks of one text joined (MAVLink 2 id, chunk_seq)."""
+    log = mavutil.mavlink_connection(str(tlog))
+    texts, chunks = [], {}
+    try:
+        while (msg := log.recv_match(type="STATUSTEXT")) is not None:
+            text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+            if getattr(msg, "id", 0):
+                chunks.setdefault(msg.id, []).append(text)
+            else:
+                texts.append(text)
+    finally:
+        log.close()
+    return texts + ["".join(parts) for parts in chunks.values()]

@@ -18,8 +18,7 @@ import pytest
 from quadpath_interfaces.mavlink import mavlink as M
 from quadpath_interfaces.px4 import FlightMode
 from quadpath_interfaces.truth import TruthLog
-from tests.mavlink_gcs import NAN, SPEED, Gcs
-from tests.test_follower_faults import gcs_statustexts
+from tests.mavlink_gcs import NAN, SPEED, Gcs, gcs_statustexts
 from tools.launch import Stack
 
 pytestmark = pytest.mark.integration

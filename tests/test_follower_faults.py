@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from quadpath_interfaces.truth import TruthLog
+from tests.mavlink_gcs import gcs_statustexts
 from tools.cli import main as quadpath
 from tools.flight import FlightConfig, fly
 
@@ -36,24 +37,6 @@ def processes_mentioning(folder: Path) -> list[int]:
         if needle in cmdline and "zombie" not in state:
             found.append(int(entry))
     return found
-
-
-def gcs_statustexts(tlog: Path) -> list[str]:
-    """Every STATUSTEXT the GCS link sent (tlog), chunks of one text joined (MAVLink 2 id, chunk_seq)."""
-    from pymavlink import mavutil
-
-    log = mavutil.mavlink_connection(str(tlog))
-    texts, chunks = [], {}
-    try:
-        while (msg := log.recv_match(type="STATUSTEXT")) is not None:
-            text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
-            if getattr(msg, "id", 0):
-                chunks.setdefault(msg.id, []).append(text)
-            else:
-                texts.append(text)
-    finally:
-        log.close()
-    return texts + ["".join(parts) for parts in chunks.values()]
 
 
 def check_failed_safely(m: dict, run_dir: Path, why: str) -> None:

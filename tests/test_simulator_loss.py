@@ -9,11 +9,10 @@ from __future__ import annotations
 import contextlib
 
 import pytest
-from pymavlink import mavutil
 
 from quadpath_interfaces.bus import open_session, query_json, sim_key
 from quadpath_interfaces.mavlink import mavlink as M
-from tests.mavlink_gcs import Gcs, realtime_stack
+from tests.mavlink_gcs import Gcs, gcs_statustexts, realtime_stack
 from tools.launch import Stack
 
 pytestmark = pytest.mark.integration
@@ -39,16 +38,6 @@ def arm(gcs: Gcs) -> int | None:
     return gcs.result(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
 
 
-def told_in_tlog(tlog) -> list[str]:
-    """The STATUSTEXTs the GCS link's telemetry log holds, read back with pymavlink."""
-    log = mavutil.mavlink_connection(str(tlog))
-    texts = []
-    while (msg := log.recv_match(type="STATUSTEXT")) is not None:
-        texts.append(msg.text)
-    log.close()
-    return texts
-
-
 def test_a_lost_real_time_simulator_clears_health_goes_critical_refuses_arming_and_recovers(run_dir):
     tlog = run_dir / "gcs.tlog"
     with realtime_stack(run_dir, "--tlog", str(tlog)) as (stack, gcs), sim_control(stack) as sim:
@@ -70,7 +59,7 @@ def test_a_lost_real_time_simulator_clears_health_goes_critical_refuses_arming_a
                                 and m.system_status == M.MAV_STATE_STANDBY, wall_s=LOSS_WALL_S)
         assert arm(gcs) == M.MAV_RESULT_ACCEPTED
         assert gcs.result(M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == M.MAV_RESULT_ACCEPTED
-    told = told_in_tlog(tlog)  # the events are in the telemetry log, in order
+    told = gcs_statustexts(tlog)  # the events are in the telemetry log, in order
     assert told.index("Simulator lost") < told.index("Simulator regained")
 
 
