@@ -18,10 +18,11 @@ from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
 from quadpath_interfaces.signing import SigningKey, load_key_file, write_key
 from sitl.sensor_profile import load_sensor_profile
 from sitl.wind import WIND_SPELLINGS, check_wind_spec
-from tools.flight import ESTIMATORS, FlightConfig, estimator_params, fly, print_progress
+from tools.flight import ESTIMATORS, FlightConfig, estimator_params, fly, progress_text
 from tools.formatting import number
 from tools.launch import Stack, StackPorts
 from tools.mission_file import load_mission
+from tools.progress import Progress, Rate, clock
 
 SENSORS_HELP = "sensor profile: ideal, px4-sitl or a .toml file (README: Sensor profiles)"
 
@@ -142,6 +143,14 @@ def build_parser() -> Parser:
     b.add_argument("--sim-minutes", type=float, default=60.0, metavar="N",
                    help="simulated minutes of the soak (default 60)")
 
+    pl = sub.add_parser("plot", help="PNG figures of a run folder (fly, or an experiment's run), or of every run "
+                                     "under a folder")
+    pl.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    pl.add_argument("--out", type=Path, help="where the PNGs go (default RUN_DIR/plots; one sub-folder per run)")
+    pl.add_argument("--only", nargs="+", metavar="FIGURE",
+                    help="just these figures: track_3d distance_yaw speed_altitude motors thrust_torques "
+                         "estimate_error wind")
+
     e = sub.add_parser("experiment", help="the paper's campaigns (Tables 6-7, Figs 7-14), the leaderboard, or the "
                                           "followers on realistic sensing")
     e.add_argument("campaign", choices=("steady", "transient-x", "transient-yaw", "wind", "evidence", "all",
@@ -192,6 +201,8 @@ def main(argv=None) -> int:
             return run_bench(args)
         if args.command == "experiment":
             return cmd_experiment(args)
+        if args.command == "plot":
+            return cmd_plot(args)
     except KeyboardInterrupt:
         print("quadpath: interrupted", file=sys.stderr)
         return 130
@@ -234,14 +245,19 @@ def cmd_fly(args) -> int:
           f"-> {run_dir}",
           file=sys.stderr, flush=True)
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # as Ctrl-C: the stack is stopped, nothing left
+    bar = Progress()  # a terminal sees the flight go by; a pipe or CI log only the result
     try:
-        metrics = fly(cfg, run_dir, progress=print_progress)
+        metrics = fly(cfg, run_dir, progress=flight_progress(bar, cfg) if bar.enabled else None)
     except RuntimeError as exc:  # the stack refused the set-up (e.g. the mission upload)
+        bar.close()
         print(f"quadpath fly: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:  # Ctrl-C or SIGTERM: asked for, so a clean stop (issue 10 §3), not a failure
+        bar.close()
         print(f"quadpath fly: stopped on request; the flight did not finish (logs in {run_dir})", file=sys.stderr)
         return 0
+    finally:
+        bar.close()
     if metrics.get("casualty_report"):
         print(f"quadpath fly: {metrics['casualty_report']}", file=sys.stderr)
     print(format_metrics(metrics))
@@ -249,6 +265,21 @@ def cmd_fly(args) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(metrics, indent=2))
     return 0 if metrics.get("completed") else 1
+
+
+def flight_progress(bar: Progress, cfg: FlightConfig):
+    """The fly status line: the guidance's status and, while it follows, the wall time to the path's end."""
+    course = cfg.course()
+    rate = Rate()
+
+    def show(status: dict) -> None:
+        text = progress_text(status).strip()
+        gamma = status.get("gamma")
+        if course is not None and status.get("phase") == "follow" and isinstance(gamma, (int, float)):
+            left = rate.left(gamma - course.gamma_start, course.gamma_end - course.gamma_start)
+            text += f"  · ~{clock(left)} to the path's end" if left is not None else ""
+        bar.update(text)
+    return show
 
 
 def check_flight(cfg: FlightConfig, explicit_laps: float | None) -> None:
@@ -414,6 +445,27 @@ def print_tables(summary: dict) -> None:
             for f, v in c[name]["table"].items():
                 cells = [_fmt(i["t_conv_s"], '5.1f') if i else "-" for i in v["own_d_ss"]]
                 print(f"  {f:24} " + " ".join(f"{x:>5}" for x in cells))
+
+
+def cmd_plot(args) -> int:
+    """``quadpath plot RUN_DIR [--out DIR]``: the figures, then a table of the files written."""
+    from tools.plots.run import PLOTS, RunFolderError, plot_folder  # matplotlib only when plotting
+
+    out = args.out or args.run_dir / PLOTS
+    bar = Progress()
+    try:
+        with bar:
+            written, skipped = plot_folder(args.run_dir, out, bar.update if bar.enabled else None, args.only)
+    except RunFolderError as exc:
+        print(f"quadpath plot: error: {exc}", file=sys.stderr)
+        return 2
+    for why in skipped:
+        print(f"quadpath plot: skipped {why}", file=sys.stderr)
+    width = max((len(str(p.relative_to(out))) for p, _ in written), default=4)
+    print(f"quadpath plot: {len(written)} figure(s) in {out}")
+    for path, what in written:
+        print(f"  {str(path.relative_to(out)):<{width}}  {path.stat().st_size / 1024:6.0f} KB  {what}")
+    return 0 if written else 1
 
 
 def cmd_keygen(args) -> int:

@@ -232,12 +232,17 @@ def _text(value) -> str:
     return json.dumps(value) if isinstance(value, (list, tuple, dict)) else str(value)
 
 
-def print_progress(status: dict) -> None:
+def progress_text(status: dict) -> str:
+    """A guidance status as one line: simulated time, phase, γ and distance."""
     gamma = status.get("gamma")
     g = f"  γ = {gamma:6.2f}" if isinstance(gamma, (int, float)) else ""
     d = status.get("distance_m")
     dist = f"  d = {d:.3f} m" if isinstance(d, (int, float)) else ""
-    print(f"  t = {status.get('t', 0):7.1f} s  {status.get('phase', ''):8s}{g}{dist}", file=sys.stderr, flush=True)
+    return f"  t = {status.get('t', 0):7.1f} s  {status.get('phase', ''):8s}{g}{dist}"
+
+
+def print_progress(status: dict) -> None:
+    print(progress_text(status), file=sys.stderr, flush=True)
 
 
 def estimator_params(sensors: str) -> list[str]:

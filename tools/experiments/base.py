@@ -20,6 +20,7 @@ from guidance.paths import Helix
 from quadpath_interfaces.frames import flip, flip_yaw
 from tools.campaign import RunSpec, helix_description
 from tools.pool import Job, RunOutcome, StackPool
+from tools.progress import Progress, count_line
 
 # --- the paper's experiments (§5) ---------------------------------------------------------------
 HELIX = Helix()  # eq. (44): A = 3 m, 1 m of climb per radian, starting at 3 m
@@ -128,13 +129,17 @@ class Campaign:
         print(f"{self.name}: {len(jobs)} runs on {min(len(ctx.pool.slots), len(jobs))} stack(s)", file=sys.stderr,
               flush=True)
 
+        bar = Progress()  # on a terminal: runs done and the time left under the runs' lines
+
         def finished(o: RunOutcome, done: int, total: int) -> None:
             elapsed = time.perf_counter() - ctx.t_start
-            print(f"  {self.name:<13} {done:>3}/{total:<3} {o.job.follower:<22} {o.job.condition:<24} "
-                  f"{self.key_figure(ctx, o):<34} {o.wall_s:5.1f} s  [{elapsed // 60:.0f}:{elapsed % 60:04.1f}]",
-                  file=sys.stderr, flush=True)
+            bar.note(f"  {self.name:<13} {done:>3}/{total:<3} {o.job.follower:<22} {o.job.condition:<24} "
+                     f"{self.key_figure(ctx, o):<34} {o.wall_s:5.1f} s  [{elapsed // 60:.0f}:{elapsed % 60:04.1f}]")
+            bar.update(count_line(self.name, done, total, time.perf_counter() - t0), force=True)
 
-        outcomes = ctx.pool.run(jobs, finished)
+        with bar:
+            bar.update(count_line(self.name, 0, len(jobs), 0.0))
+            outcomes = ctx.pool.run(jobs, finished)
         runs = []
         for o in outcomes:
             csv = out / "series" / f"{o.job.name}.csv" if o.track is not None else None

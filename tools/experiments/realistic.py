@@ -33,6 +33,7 @@ import numpy as np
 from tools.experiments.leaderboard import write_runs_csv
 from tools.flight import FlightConfig, fly
 from tools.formatting import distance
+from tools.progress import Progress, count_line
 
 log = logging.getLogger(__name__)
 
@@ -161,7 +162,8 @@ def run_realistic(out: Path, followers: list[str], seeds: tuple[int, ...] = SEED
     print(f"{NAME}: {len(runs)} flights on {jobs} stack(s): {len(followers)} followers × "
           f"{', '.join(c.name for c in conditions)} (seeds {', '.join(map(str, seeds))})", file=sys.stderr, flush=True)
     rows: dict[str, dict] = {}
-    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+    bar = Progress()  # on a terminal: flights done and the time left under the flights' lines
+    with bar, ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
         futures = {pool.submit(flight, r.config, r.run_dir): r for r in runs}
         for done, future in enumerate(as_completed(futures), 1):
             run = futures[future]
@@ -174,9 +176,10 @@ def run_realistic(out: Path, followers: list[str], seeds: tuple[int, ...] = SEED
             elapsed = time.perf_counter() - t0
             figure = f"d {distance(row['mean_distance_m'])}" if row["completed"] else \
                 "NOT COMPLETED " + str(row["failure"] or "")[:45]
-            print(f"  {NAME} {done:>3}/{len(runs):<3} {run.follower:<22} {run.condition.name:<30} "
-                  f"{'' if not run.condition.seeded else f'seed {run.seed}':<7} {figure:<30} "
-                  f"[{elapsed // 60:.0f}:{elapsed % 60:04.1f}]", file=sys.stderr, flush=True)
+            bar.note(f"  {NAME} {done:>3}/{len(runs):<3} {run.follower:<22} {run.condition.name:<30} "
+                     f"{'' if not run.condition.seeded else f'seed {run.seed}':<7} {figure:<30} "
+                     f"[{elapsed // 60:.0f}:{elapsed % 60:04.1f}]")
+            bar.update(count_line(NAME, done, len(runs), elapsed, "flights"), force=True)
     ordered = [rows[r.name] for r in runs]
     names = [c.name for c in conditions]
     table = aggregate(ordered, list(followers), names)
