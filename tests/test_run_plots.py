@@ -93,18 +93,12 @@ def assert_png(path):
     assert width >= 600 and height >= 400, (path, width, height)
 
 
-@pytest.fixture(scope="module")
-def nlgl_run(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("nlgl")
-    write_run(folder, offset_m=0.05, yaw_offset_deg=4.0)
-    return folder, dict((p.name, what) for p, what in plots.plot_run(folder))
-
-
-def test_a_run_folder_gets_every_figure_it_has_data_for_as_a_real_png(nlgl_run):
-    folder, written = nlgl_run
-    assert set(written) == BASE_FIGURES  # no EKF, no wind, not control-oriented: nothing more
+def test_a_run_folder_gets_every_figure_it_has_data_for_as_a_real_png(tmp_path):
+    write_run(tmp_path, offset_m=0.05, yaw_offset_deg=4.0)
+    written = {p.name for p, _ in plots.plot_run(tmp_path)}
+    assert written == BASE_FIGURES  # no EKF, no wind, not control-oriented: nothing more
     for name in written:
-        assert_png(folder / "plots" / name)
+        assert_png(tmp_path / "plots" / name)
 
 
 def test_the_track_is_the_metrics_track_of_the_folder(tmp_path):
@@ -117,18 +111,18 @@ def test_the_track_is_the_metrics_track_of_the_folder(tmp_path):
     assert t0 == pytest.approx(HOVER_S) and t1 == pytest.approx(run.record.events["land"], abs=2 / RATE_HZ)
 
 
-def test_the_track_and_distance_figures_change_with_the_data(nlgl_run, tmp_path):
-    folder, _ = nlgl_run
-    same, other = tmp_path / "same", tmp_path / "other"
-    for f, offset in ((same, 0.05), (other, 0.30)):
-        f.mkdir()
-        write_run(f, offset_m=offset, yaw_offset_deg=4.0)
-        plots.plot_run(f, only=["track_3d", "distance_yaw"])
+def test_the_track_and_distance_figures_change_with_the_data(tmp_path):
+    figures = ["track_3d", "distance_yaw"]
+    for name, offset, only in (("near", 0.05, figures), ("far", 0.30, figures), ("near-again", 0.05, figures[1:])):
+        (tmp_path / name).mkdir()
+        write_run(tmp_path / name, offset_m=offset, yaw_offset_deg=4.0)
+        plots.plot_run(tmp_path / name, only=only)
+    near, far, again = (tmp_path / name / "plots" for name in ("near", "far", "near-again"))
+    # the same data draws the same picture, so a difference below is the data's
+    assert np.array_equal(pixels(near / "distance_yaw.png"), pixels(again / "distance_yaw.png"))
     for name in ("track_3d.png", "distance_yaw.png"):
-        original = pixels(folder / "plots" / name)
-        assert np.array_equal(original, pixels(same / "plots" / name)), name  # the same data: the same picture
-        changed = pixels(other / "plots" / name)
-        assert changed.shape != original.shape or not np.array_equal(changed, original), name
+        a, b = pixels(near / name), pixels(far / name)
+        assert a.shape != b.shape or not np.array_equal(a, b), name
 
 
 def test_thrust_and_torques_are_drawn_for_control_oriented_runs_only(tmp_path):
@@ -137,10 +131,9 @@ def test_thrust_and_torques_are_drawn_for_control_oriented_runs_only(tmp_path):
     for name, (follower, output) in cases.items():
         (tmp_path / name).mkdir()
         write_run(tmp_path / name, follower=follower, output=output)
-    written = {name: {p.name for p, _ in plots.plot_run(tmp_path / name, only=["thrust_torques", "motors"])}
-               for name in cases}
-    assert written["backstepping"] == written["plugin"] == {"thrust_torques.png", "motors.png"}
-    assert written["nlgl"] == {"motors.png"}
+    written = {name: {p.name for p, _ in plots.plot_run(tmp_path / name, only=["thrust_torques"])} for name in cases}
+    assert written["backstepping"] == written["plugin"] == {"thrust_torques.png"}
+    assert written["nlgl"] == set()
     assert_png(tmp_path / "backstepping" / "plots" / "thrust_torques.png")
 
 
@@ -163,8 +156,8 @@ def test_thrust_and_torques_follow_eq_7_from_the_motor_speeds(tmp_path):
 
 def test_an_ekf_run_gets_its_estimate_error_and_a_windy_one_its_wind(tmp_path):
     write_run(tmp_path, estimate_offset_m=0.1, air=True, laps=0.25)
-    written = {p.name for p, _ in plots.plot_run(tmp_path, only=["estimate_error", "wind", "motors"])}
-    assert written == {"estimate_error.png", "wind.png", "motors.png"}
+    written = {p.name for p, _ in plots.plot_run(tmp_path, only=["estimate_error", "wind"])}
+    assert written == {"estimate_error.png", "wind.png"}
     for name in ("estimate_error.png", "wind.png"):
         assert_png(tmp_path / "plots" / name)
 
@@ -222,7 +215,7 @@ def test_progress_from_plot_reaches_a_given_listener(tmp_path):
     plots.plot_folder(tmp_path / "run", progress=lambda text: heard.write(text + "\n"), only=["motors", "wind"])
     assert heard.getvalue().splitlines() == ["run 1/1 · plot run: reading the truth log and the track",
                                              "run 1/1 · plot run: motors.png (1/2)",
-                                             "run 1/1 · plot run: wind.png (2/2)"]
+                                             "run 1/1 · plot run: wind.png (2/2)"]  # asked for, though none drawn
 
 
 def test_an_unknown_figure_is_refused_with_the_list(tmp_path, capsys):

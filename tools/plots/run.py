@@ -382,7 +382,8 @@ def estimate_error(run: Run, out: Path) -> Path | None:
     ax_y.set_ylabel("yaw error (°)")
     ax_y.set_xlabel("simulated time (s)")
     rms = run.metrics.get("estimation_position_rms_m")
-    note = f"last lap RMS {rms:.3f} m (metrics)" if isinstance(rms, (int, float)) else "estimate minus truth"
+    span = "the last lap" if run.laps else "the whole flight (no lap flown)"  # tools.metrics' interval
+    note = f"RMS over {span}: {rms:.3f} m (metrics.json)" if isinstance(rms, (int, float)) else "estimate minus truth"
     ax_p.set_title(f"{run.title}: the autopilot's estimate against the truth\n{note}", fontsize=10)
     fig.tight_layout()
     return save(fig, out)
@@ -401,7 +402,7 @@ def wind(run: Run, out: Path) -> Path | None:
     axes = axes[:, 0]
     if has_air:
         for i, c in enumerate(AIR_VELOCITY_COLUMNS):
-            line(axes[0], t, truth[c], color=AXIS_COLOURS[i], lw=0.8, label=c.replace("air_", ""))
+            line(axes[0], t, truth[c], color=AXIS_COLOURS[i], lw=0.8, label=("north", "east", "down")[i])
         axes[0].set_ylabel("air velocity (m/s, NED)")
         axes[0].legend(loc="upper right", fontsize=8, ncol=3)
     for i, name in enumerate(("north", "east", "down")):
