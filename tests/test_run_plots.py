@@ -214,6 +214,7 @@ def test_progress_from_plot_reaches_a_given_listener(tmp_path):
     heard = io.StringIO()
     plots.plot_folder(tmp_path / "run", progress=lambda text: heard.write(text + "\n"), only=["motors", "wind"])
     assert heard.getvalue().splitlines() == ["run 1/1 · plot run: reading the truth log and the track",
+                                             "run 1/1 · plot run: the track against the path 0%",
                                              "run 1/1 · plot run: motors.png (1/2)",
                                              "run 1/1 · plot run: wind.png (2/2)"]  # asked for, though none drawn
 
@@ -222,3 +223,10 @@ def test_an_unknown_figure_is_refused_with_the_list(tmp_path, capsys):
     assert main(["plot", str(tmp_path), "--only", "track3d"]) == 2
     err = capsys.readouterr().err
     assert "no figure named track3d" in err and all(name in err for name in plots.FIGURE_NAMES)
+
+
+def test_the_help_names_every_figure(capsys):
+    with pytest.raises(SystemExit):
+        main(["plot", "--help"])
+    out = capsys.readouterr().out
+    assert all(name in out for name in plots.FIGURE_NAMES)

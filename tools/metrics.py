@@ -53,11 +53,16 @@ PAPER_TABLE7 = {
 LAP_END_TOLERANCE_M = 0.05
 
 
+TRACK_PROGRESS_ROWS = 5000  # samples between two calls of a Track's progress
+
+
 class Track:
     """The truth log seen against a path, from ``t_start`` on: per sample t, position (paper frame),
     closest γ, distance, yaw error (rad), speed and motor commands."""
 
-    def __init__(self, truth: TruthLog, path: Path, t_start: float, t_end: float | None = None):
+    def __init__(self, truth: TruthLog, path: Path, t_start: float, t_end: float | None = None, progress=None):
+        """``progress(fraction)``, if given, hears how far the closest-point search is (a long log's
+        track takes a while: about 55 µs a sample)."""
         t = truth["t"]
         keep = t >= t_start - 1e-9
         if t_end is not None:
@@ -73,6 +78,8 @@ class Track:
         heading = np.empty(n)
         g = path.gamma_start
         for i, p in enumerate(self.position):
+            if progress is not None and i % TRACK_PROGRESS_ROWS == 0:
+                progress(i / n)
             c = path.progress((float(p[0]), float(p[1]), float(p[2])), g)
             g = c.gamma
             self.gamma[i], self.distance[i] = g, c.distance

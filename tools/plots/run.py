@@ -85,7 +85,8 @@ def is_run_folder(folder: Path) -> bool:
     return (folder / RECORD).is_file()
 
 
-def load_run(folder: str | Path) -> Run:
+def load_run(folder: str | Path, progress=None) -> Run:
+    """The run folder read back; ``progress(text)`` hears how far the track is on a long log."""
     folder = Path(folder)
     if not is_run_folder(folder):
         raise RunFolderError(f"{folder}: not a run folder (no {RECORD})")
@@ -101,7 +102,8 @@ def load_run(folder: str | Path) -> Run:
         end = record.events.get("land")
         if end is None and record.duration_s:
             end = record.follow_started + record.duration_s
-        track = Track(truth, build_course(record.path_spec), record.follow_started, end)
+        tell = None if progress is None else (lambda fraction: progress(f"the track against the path {fraction:.0%}"))
+        track = Track(truth, build_course(record.path_spec), record.follow_started, end, tell)
         if len(track) >= 2:
             run.track = track
             laps = record.laps or (track.gamma[-1] - track.path.gamma_start) / record.lap_gamma
@@ -456,7 +458,7 @@ def plot_run(folder: str | Path, out: str | Path | None = None, progress=None,
     figures = chosen_figures(only)
     if progress:
         progress(f"plot {folder.name}: reading the truth log and the track")
-    run = load_run(folder)
+    run = load_run(folder, None if progress is None else (lambda text: progress(f"plot {folder.name}: {text}")))
     written = []
     for k, (name, what, draw) in enumerate(figures):
         if progress:
