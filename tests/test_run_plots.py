@@ -3,7 +3,8 @@
 The run folders are synthesised with the real writers (TruthLogWriter, FlightRecord, EstimateLogWriter):
 a vehicle on the paper's helix, ``offset_m`` outside it along the principal normal (which, for an
 outward offset, is the distance to the helix exactly), at the tangent heading plus ``yaw_offset_deg``.
-No flight is needed; the numbers the figures are drawn from are known by construction."""
+No flight is needed; the numbers the figures are drawn from are known by construction.  One short
+real flight (3 m of line) checks the figures of the folder ``quadpath fly`` really leaves."""
 
 from __future__ import annotations
 
@@ -230,3 +231,21 @@ def test_the_help_names_every_figure(capsys):
         main(["plot", "--help"])
     out = capsys.readouterr().out
     assert all(name in out for name in plots.FIGURE_NAMES)
+
+
+@pytest.mark.integration
+def test_the_folder_a_real_flight_leaves_plots_with_its_thrust_and_torques(run_dir, capsys):
+    assert main(["fly", "--follower", "backstepping", "--path", "line", "--path-set", "start=[0, 0, 2]",
+                 "--path-set", "length_m=3", "--quiet-gcs", "--out", str(run_dir)]) == 0
+    capsys.readouterr()
+    assert main(["plot", str(run_dir)]) == 0
+    out, err = capsys.readouterr()
+    written = {p.name for p in (run_dir / "plots").iterdir()}
+    assert written == BASE_FIGURES | {"thrust_torques.png"}  # Algorithm 1 sends thrust and torques
+    for name in written:
+        assert_png(run_dir / "plots" / name)
+        assert name in out
+    assert "\r" not in err  # the flight and the plot ran without a TTY: no status line
+    run = plots.load_run(run_dir)
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert [lap["mean_distance_m"] for lap in run.laps] == [lap["mean_distance_m"] for lap in metrics["laps"]]
