@@ -2,7 +2,8 @@
 
 * ``style``: the followers' names and colours and how every figure looks;
 * ``paper``: the survey's campaigns (Figs 7–14, Tables 6–7 beside the paper's, the evidence runs);
-* ``leaderboard``: every follower on every path (small multiples, the ranking).
+* ``leaderboard``: every follower on every path (small multiples, the ranking);
+* ``run``: the figures of one run folder (``quadpath plot``), imported on its own.
 """
 
 from tools.plots.paper import (
