@@ -184,7 +184,10 @@ def resolve(schema: Iterable[Param], given: Mapping[str, Any] | None, owner: str
             value = p.default
         if value is REQUIRED:
             raise ParameterError(f"{owner}: parameter {name!r} has no value (no default, none given)")
-        # NaN is a legitimate "not set" for float parameters that document it (e.g. initial_gamma_dot)
+        # NaN is a legitimate "not set" for float parameters that document it (e.g. initial_gamma_dot);
+        # JSON has no NaN, so a flight record writes it as null, and null reads back as that "not set"
+        if value is None and isinstance(p.default, float) and math.isnan(p.default):
+            value = p.default
         out[name] = p.convert(value, owner)
     return out
 

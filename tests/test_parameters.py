@@ -186,3 +186,21 @@ def test_the_flight_record_round_trips(tmp_path):
     assert again.compute == ComputeSummary(3, 2.0, 2.0, 3.0, 3.0)
     assert again.gamma_final is None  # NaN is not JSON: it travels as null
     assert again.follow_started == 12.5 and again.ok
+
+
+def test_a_recorded_nan_parameter_builds_the_follower_again(tmp_path):
+    """Backstepping's initial_gamma_dot defaults to NaN ("not set"); the flight record writes it as
+    null, and the campaigns rebuild the follower from the record (Table 6's computational effort)."""
+    flown = follower_class("backstepping").resolve_params({})
+    assert math.isnan(flown["initial_gamma_dot"])
+    record = FlightRecord(follower="backstepping", path="helix", path_spec=Helix().for_laps(1).spec(),
+                          lap_gamma=2 * math.pi, rate_hz=250.0, lockstep=True, phase="done", params=flown)
+    record.write(tmp_path / "r.json")
+    again = FlightRecord.read(tmp_path / "r.json")
+    assert again.params["initial_gamma_dot"] is None
+    follower = make_follower("backstepping", build_path("helix"), again.params, load_airframe())
+    assert math.isnan(follower.params["initial_gamma_dot"])
+    assert {k: v for k, v in follower.params.items() if k != "initial_gamma_dot"} == \
+        {k: v for k, v in flown.items() if k != "initial_gamma_dot"}
+    with pytest.raises(FollowerParameterError, match="lookahead_m"):  # null only means "not set" for NaN ones
+        make_follower("nlgl", build_path("helix"), {"lookahead_m": None})
