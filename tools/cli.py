@@ -21,6 +21,7 @@ from sitl.wind import WIND_SPELLINGS, check_wind_spec
 from tools.flight import ESTIMATORS, FlightConfig, estimator_params, fly, progress_text
 from tools.formatting import number
 from tools.launch import Stack, StackPorts
+from tools.loop_response import DEFAULT_AMPLITUDE_M, DEFAULT_OMEGAS
 from tools.mission_file import load_mission
 from tools.progress import Progress, Rate, clock
 
@@ -143,6 +144,18 @@ def build_parser() -> Parser:
     b.add_argument("--sim-minutes", type=float, default=60.0, metavar="N",
                    help="simulated minutes of the soak (default 60)")
 
+    r = sub.add_parser("response", help="how much of a position error in the estimate reaches the vehicle: the closed "
+                                        "loop's frequency response, follower by follower (in one process)")
+    r.add_argument("--followers", nargs="+", default=["nlgl", "carrot", "backstepping", "feedback-linearisation"])
+    r.add_argument("--omega", nargs="+", type=float, default=list(DEFAULT_OMEGAS), metavar="RAD_S",
+                   help="frequencies of the injected error, rad/s")
+    r.add_argument("--amplitude", type=float, default=DEFAULT_AMPLITUDE_M, metavar="M",
+                   help="of the radial sinusoid (default 0.02 m, px4-sitl's GPS error)")
+    r.add_argument("--path", default="helix", help="a path about the world z axis (helix, circle)")
+    r.add_argument("--param", action="append", metavar="NAME=VALUE",
+                   help="an autopilot parameter (e.g. QP_YAW_KD=5), repeatable")
+    r.add_argument("--json", type=Path, help="write every point here")
+
     pl = sub.add_parser("plot", help="PNG figures of a run folder (fly, or an experiment's run), or of every run "
                                      "under a folder")
     pl.add_argument("run_dir", type=Path, metavar="RUN_DIR")
@@ -203,6 +216,10 @@ def main(argv=None) -> int:
             return cmd_experiment(args)
         if args.command == "plot":
             return cmd_plot(args)
+        if args.command == "response":
+            from tools.loop_response import run as run_response
+
+            return run_response(args)
     except KeyboardInterrupt:
         print("quadpath: interrupted", file=sys.stderr)
         return 130
