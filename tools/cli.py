@@ -22,6 +22,8 @@ from tools.flight import ESTIMATORS, FlightConfig, estimator_params, fly, print_
 from tools.formatting import number
 from tools.launch import Stack, StackPorts
 from tools.mission_file import load_mission
+from tools.recording import FLIGHT_MCAP, LIVE_VIEW_PORT
+from tools.recording.commands import Attachments, add_attach_arguments
 
 SENSORS_HELP = "sensor profile: ideal, px4-sitl or a .toml file (README: Sensor profiles)"
 
@@ -96,6 +98,10 @@ def build_parser() -> Parser:
                    help="the battery's charge at start, 0..1 (default full)")
     f.add_argument("--json", type=Path, help="write the metrics JSON here")
     f.add_argument("--out", type=Path, help="run folder (logs, truth log); default runs/fly-<follower>")
+    f.add_argument("--record", type=Path, nargs="?", const="", metavar="FILE.mcap",
+                   help=f"record the flight in MCAP for Foxglove (alone: {FLIGHT_MCAP} in the run folder)")
+    f.add_argument("--watch", type=int, nargs="?", const=LIVE_VIEW_PORT, metavar="PORT",
+                   help=f"serve a Foxglove live view on ws://127.0.0.1:PORT (default {LIVE_VIEW_PORT})")
 
     u = sub.add_parser("up", help="start sitl + autopilot (real time) for QGroundControl, MAVProxy, MAVSDK")
     u.add_argument("--lockstep", action="store_true", help="lockstep instead of real time")
@@ -120,6 +126,19 @@ def build_parser() -> Parser:
     u.add_argument("--battery-charge", type=float, default=1.0, metavar="FRACTION",
                    help="the battery's charge at start, 0..1 (default full)")
     u.add_argument("--out", type=Path, default=Path("runs/up"), help="log folder")
+    u.add_argument("--record", type=Path, metavar="FILE.mcap", help="record truth and statuses in MCAP until stopped")
+    u.add_argument("--watch", type=int, nargs="?", const=LIVE_VIEW_PORT, metavar="PORT",
+                   help=f"serve a Foxglove live view on ws://127.0.0.1:PORT (default {LIVE_VIEW_PORT})")
+
+    r = sub.add_parser("record", help="attach to a running stack over zenoh and record it in MCAP (Foxglove)")
+    r.add_argument("file", type=Path, metavar="FILE.mcap")
+    add_attach_arguments(r)
+    r.add_argument("--duration", type=float, metavar="S", help="stop after S simulated seconds of truth")
+    r.add_argument("--wall-timeout", type=float, metavar="S", help="stop after S wall seconds whatever was recorded")
+
+    w = sub.add_parser("watch", help="serve a running stack to Foxglove live (WebSocket on 127.0.0.1)")
+    w.add_argument("--port", type=int, default=LIVE_VIEW_PORT, help=f"default {LIVE_VIEW_PORT}")
+    add_attach_arguments(w)
 
     k = sub.add_parser("keygen", help="write a fresh MAVLink 2 signing key file (40 bytes, mode 0600)")
     k.add_argument("file", type=Path)
@@ -159,6 +178,7 @@ def build_parser() -> Parser:
     e.add_argument("--keep-truth", action="store_true", help="keep every run's truth log (3.5 MB each)")
     e.add_argument("--sensors", default="ideal", metavar="PROFILE",
                    help=SENSORS_HELP + " for every run (default ideal, the paper's; realistic sets its own)")
+    e.add_argument("--record", action="store_true", help="an MCAP file (flight.mcap) in every run's folder")
     return ap
 
 
@@ -192,6 +212,10 @@ def main(argv=None) -> int:
             return run_bench(args)
         if args.command == "experiment":
             return cmd_experiment(args)
+        if args.command in ("record", "watch"):
+            from tools.recording.commands import cmd_record, cmd_watch
+
+            return (cmd_record if args.command == "record" else cmd_watch)(args)
     except KeyboardInterrupt:
         print("quadpath: interrupted", file=sys.stderr)
         return 130
@@ -235,7 +259,8 @@ def cmd_fly(args) -> int:
           file=sys.stderr, flush=True)
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # as Ctrl-C: the stack is stopped, nothing left
     try:
-        metrics = fly(cfg, run_dir, progress=print_progress)
+        record = run_dir / FLIGHT_MCAP if args.record == "" else args.record  # "": --record alone
+        metrics = fly(cfg, run_dir, progress=print_progress, mcap=record, watch_port=args.watch)
     except RuntimeError as exc:  # the stack refused the set-up (e.g. the mission upload)
         print(f"quadpath fly: error: {exc}", file=sys.stderr)
         return 1
@@ -322,6 +347,8 @@ def cmd_experiment(args) -> int:
     names = list(CAMPAIGN_ORDER) if args.campaign == "all" else [args.campaign]
     summary = run_campaigns(names, args.out, args.followers or list(FOLLOWERS), args.jobs,
                             getattr(args, "log_level", "WARNING"), sensors=sensors)
+    if getattr(args, "record", False):
+        record_runs(Path(args.out))
     if not getattr(args, "keep_truth", False):
         drop_truth_logs(Path(args.out), names)
     print_tables(summary)
@@ -356,6 +383,8 @@ def cmd_leaderboard(args, sensors: str = "ideal") -> int:
     except ValueError as exc:  # an unknown follower or path: nothing flown
         print(f"quadpath experiment leaderboard: error: {exc}", file=sys.stderr)
         return 2
+    if getattr(args, "record", False):
+        record_runs(Path(args.out))
     print(f"{'#':>2} {'follower':<24} {'completed':>9} {'mean d m':>9} {'|yaw| °':>8} {'lap s':>7} {'µs/call':>8}")
     for e in results["ranking"]:
         print(f"{e['place']:>2} {e['follower']:<24} {e['completed']:>4}/{e['runs']:<4} "
@@ -379,6 +408,8 @@ def cmd_realistic(args) -> int:
         print(f"quadpath experiment realistic: error: {exc}", file=sys.stderr)
         return 2
     results = run_realistic(args.out, followers, tuple(args.seeds or SEEDS), args.jobs, laps=args.laps or LAPS)
+    if getattr(args, "record", False):
+        record_runs(Path(args.out))
     if not getattr(args, "keep_truth", False):
         for log_file in (Path(args.out) / NAME / "runs").glob("*/truth.bin"):
             log_file.unlink()
@@ -395,6 +426,15 @@ def cmd_realistic(args) -> int:
     print(f"quadpath experiment realistic: {len(results['rows'])} flights, {results['wall_time_s']:.0f} s wall with "
           f"{args.jobs} stack(s); report: {report}" + (f"; FAILED runs: {', '.join(failed)}" if failed else ""))
     return 1 if failed else 0
+
+
+def record_runs(out: Path) -> None:
+    """``experiment --record``: flight.mcap in every run folder that kept its truth log and flight record."""
+    from tools.recording.run_folder import record_run
+
+    for truth in sorted(out.rglob("truth.bin")):
+        if (truth.parent / "guidance.json").exists():
+            record_run(truth.parent, truth.parent / FLIGHT_MCAP)
 
 
 def print_tables(summary: dict) -> None:
@@ -479,6 +519,11 @@ def cmd_up(args) -> int:
             print(f"  MAVLink 2 signing                 {args.signing_key}  ({state})")
         print("  processes                         " + ", ".join(
             f"{name} pid {proc.pid}" for name, proc in stack.processes.items()))
+        attached = Attachments(args.record, args.watch, stack.ports.zenoh_endpoint, stack.vehicle)
+        if args.record is not None:
+            print(f"  MCAP recording (Foxglove)         {args.record}")
+        if args.watch is not None:
+            print(f"  Foxglove live view                ws://127.0.0.1:{attached.view.view.port}")
         print("  Ctrl-C stops", flush=True)
         dead = None
         try:
@@ -486,6 +531,8 @@ def cmd_up(args) -> int:
                 time.sleep(0.2)
         except KeyboardInterrupt:  # Ctrl-C: a clean stop of everything, as SIGTERM
             dead = None
+        finally:
+            attached.close()
         if dead is not None:
             print("quadpath up: " + stack.stop_after_casualty(dead), file=sys.stderr)
             return 1

@@ -91,11 +91,14 @@ def expected_sim_time(cfg: FlightConfig) -> float:
     return 60.0 + cfg.laps * lap_m / 0.45 + 40.0
 
 
-def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | None = None, monitor=None) -> dict:
+def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | None = None, monitor=None,
+        mcap: Path | None = None, watch_port: int | None = None) -> dict:
     """Fly once; returns the metrics dictionary (also written to run_dir/metrics.json).
 
     ``monitor(stack)``, if given, makes a watcher of the running stack (``poll()`` a few times a wall
-    second, ``close()`` at the end), as ``quadpath bench --soak`` samples the processes' memory."""
+    second, ``close()`` at the end), as ``quadpath bench --soak`` samples the processes' memory.
+    ``mcap``: an MCAP file of the flight, written from the run folder once it has landed (the
+    statuses kept while it flew; tools.recording).  ``watch_port``: a Foxglove live view of it there."""
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.json").write_text(json.dumps(asdict(cfg), indent=2))
@@ -156,6 +159,15 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
         guidance = stack.start_guidance(*g_args)
         guidance.run_ends = frozenset({0, 1})  # its flight is over: flown (0) or failed and told why (1)
         watchers = ([ProgressWatcher(stack, progress)] if progress else []) + ([monitor(stack)] if monitor else [])
+        capture = None
+        if mcap is not None:
+            from tools.recording.bus_source import StatusCapture  # the recorder's imports, only when asked for
+
+            watchers.append(capture := StatusCapture(stack.ports.zenoh_endpoint, stack.vehicle))
+        if watch_port is not None:
+            from tools.recording.live_view import LiveViewWatcher
+
+            watchers.append(LiveViewWatcher(watch_port, stack.ports.zenoh_endpoint, stack.vehicle, cfg.course()))
         try:
             while guidance.running():
                 if (dead := stack.casualty()) is not None:
@@ -195,6 +207,12 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
     if casualty_report is not None:  # a process of the stack stopped under the flight: it failed, and says how
         metrics.update(completed=False, failure=casualty_report.splitlines()[0], casualty_report=casualty_report)
     (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    if mcap is not None and truth.exists():
+        from tools.recording.run_folder import record_run
+
+        t_record = time.perf_counter()
+        counts = record_run(run_dir, mcap, capture.guidance, capture.autopilot)
+        log.info("recorded %s: %d messages in %.1f s", mcap, sum(counts.values()), time.perf_counter() - t_record)
     return metrics
 
 
