@@ -98,7 +98,7 @@ def build_parser() -> Parser:
                    help="the battery's charge at start, 0..1 (default full)")
     f.add_argument("--json", type=Path, help="write the metrics JSON here")
     f.add_argument("--out", type=Path, help="run folder (logs, truth log); default runs/fly-<follower>")
-    f.add_argument("--record", type=Path, nargs="?", const="", metavar="FILE.mcap",
+    f.add_argument("--record", type=Path, nargs="?", const=True, metavar="FILE.mcap",
                    help=f"record the flight in MCAP for Foxglove (alone: {FLIGHT_MCAP} in the run folder)")
     f.add_argument("--watch", type=int, nargs="?", const=LIVE_VIEW_PORT, metavar="PORT",
                    help=f"serve a Foxglove live view on ws://127.0.0.1:PORT (default {LIVE_VIEW_PORT})")
@@ -259,7 +259,7 @@ def cmd_fly(args) -> int:
           file=sys.stderr, flush=True)
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # as Ctrl-C: the stack is stopped, nothing left
     try:
-        record = run_dir / FLIGHT_MCAP if args.record == "" else args.record  # "": --record alone
+        record = run_dir / FLIGHT_MCAP if args.record is True else args.record  # True: --record alone
         metrics = fly(cfg, run_dir, progress=print_progress, mcap=record, watch_port=args.watch)
     except RuntimeError as exc:  # the stack refused the set-up (e.g. the mission upload)
         print(f"quadpath fly: error: {exc}", file=sys.stderr)

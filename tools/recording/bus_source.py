@@ -86,6 +86,8 @@ class BusRecording:
             if not self._path_sent and len(rows):
                 self._path_sent = True  # the path once, stamped with the first truth time seen
                 self._emit(self.scene.path_messages(float(rows[0][0])))
+            if getattr(self.sink, "idle", False):  # a live view nobody watches: its CPU is the stack's
+                return
             for row in rows.tolist():
                 self._emit(self.scene.truth_messages(row))
             self.truth_rows += len(rows)

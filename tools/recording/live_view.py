@@ -29,12 +29,18 @@ LATCHED = ("/scene/path", "/path")  # published once: kept for late subscribers
 TIME_EVERY_NS = 20_000_000  # the clock broadcast, simulated: 50 Hz
 
 
-class _Resend(ServerListener):
+class _Subscriptions(ServerListener):
+    """Counts the viewers' subscriptions (none: the conversion can rest) and re-sends the latched topics."""
+
     def __init__(self, view: LiveView):
         self.view = view
 
     def on_subscribe(self, client, channel) -> None:
+        self.view.subscriptions += 1
         self.view.resend(channel.topic)
+
+    def on_unsubscribe(self, client, channel) -> None:
+        self.view.subscriptions -= 1
 
 
 class LiveView:
@@ -47,10 +53,11 @@ class LiveView:
         self._latched: dict[str, Message] = {}
         self._lock = threading.Lock()
         self._last_time_ns = None
+        self.subscriptions = 0
         for topic, schema in TOPICS.items():
             self._channel(topic, schema)
         self.server = foxglove.start_server(name=name, host=LOOPBACK, port=port, context=self.context,
-                                            capabilities=[Capability.Time], server_listener=_Resend(self))
+                                            capabilities=[Capability.Time], server_listener=_Subscriptions(self))
         self.port = self.server.port
         self.messages = 0
         log.info("live view on ws://%s:%d", LOOPBACK, self.port)
@@ -63,6 +70,11 @@ class LiveView:
                               message_encoding="json", context=self.context)
             self._channels[topic] = channel
         return channel
+
+    @property
+    def idle(self) -> bool:
+        """No viewer subscribed to anything: a source need not convert the truth for it."""
+        return self.subscriptions <= 0
 
     def write(self, message: Message) -> None:
         with self._lock:
