@@ -5,15 +5,12 @@ WebSocket client) whose truth log is bit-identical to the same flight unrecorded
 
 from __future__ import annotations
 
-import asyncio
 import json
 import math
 import os
 import struct
 import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
 import pytest
@@ -26,6 +23,7 @@ from quadpath_interfaces.truth import COLUMNS, TruthLog
 from tools.recording.mavlink_traffic import tlog_messages
 from tools.recording.mcap_file import McapFile
 from tools.recording.messages import FlightScene, Message
+from tools.recording.viewer_client import SUBPROTOCOLS, ViewerClient
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -172,63 +170,6 @@ def test_tlog_frames_get_simulated_time_from_the_vehicles_stamps(tmp_path):
 
 
 # --- one short flight, recorded three ways --------------------------------------------------------
-#: the foxglove-sdk 0.30 server speaks the Foxglove WebSocket protocol as "foxglove.sdk.v1" (what the
-#: Foxglove app offers today); the older name is offered too
-SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
-
-
-class FoxgloveClient(threading.Thread):
-    """A Foxglove WebSocket protocol client: keeps the advertised channels, subscribes to every one,
-    counts the message data per topic."""
-
-    def __init__(self, port: int, wall_s: float = 90.0):
-        super().__init__(daemon=True)
-        self.port, self.wall_s = port, wall_s
-        self.subprotocol = None
-        self.channels: dict[int, dict] = {}
-        self.received: dict[str, int] = {}
-        self.stop = threading.Event()
-        self.error = None
-
-    def run(self) -> None:
-        try:
-            asyncio.run(self._run())
-        except Exception as exc:  # reported by the test
-            self.error = exc
-
-    async def _run(self) -> None:
-        import websockets
-
-        end = time.monotonic() + self.wall_s
-        while True:
-            try:
-                ws = await websockets.connect(f"ws://127.0.0.1:{self.port}", subprotocols=SUBPROTOCOLS,
-                                              open_timeout=2)
-                break
-            except OSError:
-                if time.monotonic() > end:
-                    raise
-                await asyncio.sleep(0.1)
-        async with ws:
-            self.subprotocol = ws.subprotocol
-            while not self.stop.is_set() and time.monotonic() < end:
-                try:
-                    data = await asyncio.wait_for(ws.recv(), 0.2)
-                except asyncio.TimeoutError:
-                    continue
-                if isinstance(data, str):
-                    op = json.loads(data)
-                    if op.get("op") == "advertise":
-                        new = {c["id"]: c for c in op["channels"]}
-                        self.channels.update(new)
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                            {"id": cid, "channelId": cid} for cid in new]}))
-                elif data[0] == 1:  # message data: opcode, subscription id u32, log time u64, payload
-                    (sub_id,) = struct.unpack_from("<I", data, 1)
-                    topic = self.channels[sub_id]["topic"]
-                    self.received[topic] = self.received.get(topic, 0) + 1
-
-
 class Attached:
     """A monitor of tools.flight.fly: ``quadpath record`` over zenoh and a WebSocket client on the live view."""
 
@@ -238,7 +179,7 @@ class Attached:
             [sys.executable, "-m", "tools.cli", "record", str(out), "--zenoh", stack.ports.zenoh_endpoint,
              "--vehicle", stack.vehicle, "--duration", "3", "--wall-timeout", "90"],
             cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        self.client = FoxgloveClient(watch_port)
+        self.client = ViewerClient(watch_port)
         self.client.start()
 
     def poll(self) -> None:
