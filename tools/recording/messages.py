@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
 from quadpath_interfaces.frames import euler_to_quaternion, flip, flip_euler, flip_yaw, wrap_pi
 from quadpath_interfaces.truth import COLUMNS
 
@@ -46,9 +47,9 @@ TRAIL_COLOR = {"r": 0.1, "g": 0.45, "b": 0.9, "a": 1.0}
 TARGET_COLOR = {"r": 0.9, "g": 0.2, "b": 0.1, "a": 1.0}
 WIND_COLOR = {"r": 0.2, "g": 0.7, "b": 0.3, "a": 1.0}
 VEHICLE_COLOR = {"r": 0.95, "g": 0.6, "b": 0.1, "a": 1.0}
-PATH_SPACING_M = 0.05  # between the drawn path's points: 3 cm of chord error on the paper's 3 m helix... far less
+PATH_SPACING_M = 0.05  # between the drawn path's points: a chord's sagitta s²/8R is 0.1 mm on the 3 m helix
 PATH_MAX_POINTS = 20_000
-VEHICLE_SIZE_M = (0.45, 0.45, 0.1)  # Table 5's arm length 0.2 m, rotor to rotor ~0.45 m
+VEHICLE_HEIGHT_M = 0.1  # the drawn body's thickness (the airframe gives its span: twice the arm length)
 TARGET_SIZE_M = 0.12
 WIND_ARROW_M_PER_N = 1.0  # force arrow (paper wind: 0-1 N): 1 m per N; a velocity wind: 0.2 m per m/s
 WIND_ARROW_M_PER_MPS = 0.2
@@ -116,8 +117,11 @@ class FlightScene:
     ``trail_every_s``, re-sent every ``trail_send_s``, the last ``trail_points`` of them."""
 
     def __init__(self, course=None, columns=COLUMNS, scene_every_s: float = 0.02, trail_every_s: float = 0.1,
-                 trail_send_s: float = 0.5, trail_points: int = 600, every_row: bool = True):
+                 trail_send_s: float = 0.5, trail_points: int = 600, every_row: bool = True,
+                 airframe: str = DEFAULT_AIRFRAME):
         self.course = course
+        span = 2.0 * load_airframe(airframe).arm_length  # rotor to rotor
+        self.vehicle_size = (span, span, VEHICLE_HEIGHT_M)
         self.every_row = every_row  # False: the live view's rows at the scene's cadence only (its CPU is the stack's)
         self.columns = tuple(columns)
         self._index = {name: i for i, name in enumerate(self.columns)}
@@ -171,7 +175,7 @@ class FlightScene:
                                                   "child_frame_id": BODY, "translation": pose["position"],
                                                   "rotation": pose["orientation"]}),
                Message("/scene/vehicle", TOPICS["/scene/vehicle"], ns, scene(entity(t, "vehicle", frame=BODY, cubes=[
-                   {"pose": _pose(), "size": _vec(VEHICLE_SIZE_M), "color": VEHICLE_COLOR}], arrows=[
+                   {"pose": _pose(), "size": _vec(self.vehicle_size), "color": VEHICLE_COLOR}], arrows=[
                    {"pose": _pose(), "shaft_length": 0.3, "shaft_diameter": 0.03, "head_length": 0.1,
                     "head_diameter": 0.08, "color": VEHICLE_COLOR}])))]
         ix = self._index

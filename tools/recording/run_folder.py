@@ -10,6 +10,7 @@ import logging
 from pathlib import Path
 
 from guidance.registry import build_course
+from quadpath_interfaces.airframe import DEFAULT_AIRFRAME
 from quadpath_interfaces.flight_record import FlightRecord
 from quadpath_interfaces.truth import TruthLog
 from tools.recording.mavlink_traffic import tlog_messages
@@ -36,7 +37,8 @@ def record_run(run_dir: str | Path, out: str | Path, guidance_statuses=(), autop
     """Write ``out`` from ``run_dir``; returns the messages written per topic."""
     run_dir = Path(run_dir)
     truth = TruthLog.read(run_dir / "truth.bin")
-    scene = FlightScene(run_course(run_dir), columns=truth.header["columns"])
+    scene = FlightScene(run_course(run_dir), columns=truth.header["columns"],
+                        airframe=truth.header.get("airframe") or DEFAULT_AIRFRAME)
     t0 = float(truth.data[0, 0]) if len(truth) else 0.0
     rows = (m for row in truth.data.tolist() for m in scene.truth_messages(row))
     statuses = sorted([m for s in guidance_statuses for m in scene.guidance_status(s)] +
