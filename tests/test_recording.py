@@ -146,6 +146,33 @@ def test_the_mcap_file_reads_back_with_schemas_counts_and_times(tmp_path):
     assert truths[3]["t"] == 0.012 and truths[3]["q"] is None  # NaN is not JSON: null
 
 
+def test_a_campaigns_run_folders_get_their_recordings(tmp_path):
+    """``experiment --record``: each run folder with a truth log and a flight record gets flight.mcap,
+    every truth row once, the course once (a campaign run has no tlog: no MAVLink channel)."""
+    from quadpath_interfaces.flight_record import FlightRecord
+    from quadpath_interfaces.truth import TruthLogWriter
+    from tools.cli import record_runs
+
+    course = build_path("helix", {}).for_laps(1)
+    for name, rows in (("a", 50), ("b", 80)):
+        run = tmp_path / "steady" / "runs" / name
+        writer = TruthLogWriter(run / "truth.bin", {"airframe": "table5"})
+        for i in range(rows):
+            writer.append(truth_row(t=10.0 + i * 0.004))
+        writer.close()
+        FlightRecord("nlgl", "helix", course.spec(), course.lap_gamma, 50.0, True, "done").write(run / "guidance.json")
+    (tmp_path / "steady" / "runs" / "c").mkdir()  # no logs: nothing to record
+    record_runs(tmp_path)
+    for name, rows in (("a", 50), ("b", 80)):
+        summary, messages = read_mcap(tmp_path / "steady" / "runs" / name / "flight.mcap")
+        counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
+        assert counts["/truth"] == rows and counts["/scene/path"] == 1 and counts["/path"] == 1
+        assert not any(topic.startswith("/mavlink") for topic in counts)
+        assert summary.statistics.message_start_time == 10_000_000_000
+        assert summary.statistics.message_end_time == 10_000_000_000 + (rows - 1) * 4_000_000
+    assert not (tmp_path / "steady" / "runs" / "c" / "flight.mcap").exists()
+
+
 def build_frame(msg, sysid=1, compid=1) -> bytes:
     link = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
     return bytes(msg.pack(link))
