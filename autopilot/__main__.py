@@ -58,6 +58,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="telemetry on the GCS link: PX4's defaults, or HEARTBEAT only")
     ap.add_argument("--tlog", type=Path, metavar="FILE",
                     help="write a telemetry log (.tlog, both directions) of the GCS link here")
+    ap.add_argument("--tlog-api", type=Path, metavar="FILE",
+                    help="also a telemetry log of the API link (the guidance's setpoints and its telemetry)")
     ap.add_argument("--airframe", default=DEFAULT_AIRFRAME, help="airframe name or .toml file")
     ap.add_argument("--gains", default=str(GAINS_FILE), help="controller gains file (Table 3)")
     ap.add_argument("--home", type=Home.parse, default=Home(), help="lat,lon,alt of the local origin")
@@ -128,7 +130,7 @@ def main(argv=None) -> int:
     try:
         hil = UdpEndpoint(None, (LOOPBACK, args.sim_port), args.system_id, COMP_AUTOPILOT, latch=False, name="hil")
         links = [Link("gcs", open_endpoint("gcs", args.gcs, args.system_id, args.tlog), "normal"),
-                 Link("api", open_endpoint("api", args.api, args.system_id), "onboard")]
+                 Link("api", open_endpoint("api", args.api, args.system_id, args.tlog_api), "onboard")]
         if args.gcs_streams == "heartbeat":
             links[0].keep_only({mavlink.MAVLINK_MSG_ID_HEARTBEAT})
         for i, (bind, remote) in enumerate(args.endpoint):

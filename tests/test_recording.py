@@ -248,6 +248,11 @@ def test_a_recorded_and_watched_flight_flies_as_an_unrecorded_one(tmp_path):
     assert counts["/follower/status"] >= 10 and counts["/autopilot/status"] >= 10  # 10 Hz over seconds
     assert counts["/mavlink/gcs/HEARTBEAT"] >= 10 and counts["/mavlink/gcs/raw"] > counts["/mavlink/gcs/ATTITUDE"]
     t0_ns, t1_ns = round(truth["t"][0] * 1e9), round(truth["t"][-1] * 1e9)
+    # the API link too: the guidance's setpoints (NLGL: body velocity, altitude, yaw; mask 2531), the state it got
+    setpoints = [(t, b) for topic, _, t, b in messages if topic == "/mavlink/api/SET_POSITION_TARGET_LOCAL_NED"]
+    assert len(setpoints) >= 10 and any(b["type_mask"] == 2531 for _, b in setpoints)
+    assert all(t0_ns <= t <= t1_ns + 4_000_000 for t, _ in setpoints)
+    assert counts["/mavlink/api/ODOMETRY"] >= 10 and counts["/mavlink/api/raw"] > len(setpoints)
     times = [t for topic, _, t, _ in messages if topic == "/truth"]
     assert times[0] == t0_ns and times[-1] == t1_ns
     assert summary.statistics.message_start_time == t0_ns and summary.statistics.message_end_time <= t1_ns + 4_000_000

@@ -23,6 +23,7 @@ from sitl.wind import make_wind
 from tools.launch import Stack, StackPorts
 from tools.metrics import flight_metrics
 from tools.mission_file import load_mission, upload_mission
+from tools.recording import API_TLOG
 
 log = logging.getLogger(__name__)
 
@@ -134,6 +135,8 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
             ap_args += ["--gcs-streams", "heartbeat"]
         if cfg.battery_charge != 1.0:
             ap_args += ["--battery-charge", str(cfg.battery_charge)]
+        if mcap is not None:  # the recording's API link: what the guidance asked and was told, frame by frame
+            ap_args += ["--tlog-api", str(run_dir / API_TLOG)]
         if cfg.estimator != "truth":
             ap_args += ["--param", f"QP_EST={ESTIMATORS.index(cfg.estimator)}", "--estimate-log", str(estimate),
                         *estimator_params(cfg.sensors)]

@@ -9,3 +9,4 @@ zenoh; ``run_folder`` builds a file from what a finished ``fly`` left in its run
 
 LIVE_VIEW_PORT = 8765  # Foxglove's own default for a WebSocket connection
 FLIGHT_MCAP = "flight.mcap"  # a run folder's recording
+API_TLOG = "api.tlog"  # the API link's telemetry log, written only for a recording

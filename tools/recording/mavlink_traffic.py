@@ -52,20 +52,31 @@ def from_vehicle(msg, system_id: int) -> bool:
     return msg is not None and msg.get_srcSystem() == system_id and msg.get_srcComponent() == COMP_AUTOPILOT
 
 
+def vehicle_time_s(msg, system_id: int) -> float | None:
+    """The simulated time the vehicle stamped ``msg`` with, if it did: time_boot_ms (most telemetry) or
+    ODOMETRY's time_usec (the API link's state stream carries only that)."""
+    if not from_vehicle(msg, system_id):
+        return None
+    if hasattr(msg, "time_boot_ms"):
+        return msg.time_boot_ms * 1e-3
+    if msg.get_type() == "ODOMETRY":
+        return msg.time_usec * 1e-6
+    return None
+
+
 def tlog_messages(path: str | Path, link: str = "gcs", system_id: int = 1) -> list[Message]:
     """Every frame of a .tlog as Messages on simulated time, in time order."""
     records = [(wall_us, frame, decode(frame)) for wall_us, frame in read_tlog(path)]
-    anchors = [(wall_us, msg.time_boot_ms * 1e-3) for wall_us, _, msg in records
-               if from_vehicle(msg, system_id) and hasattr(msg, "time_boot_ms")]
+    stamps = [vehicle_time_s(msg, system_id) for _, _, msg in records]
+    anchors = [(wall_us, t) for (wall_us, _, _), t in zip(records, stamps) if t is not None]
     if not anchors:
-        log.warning("%s: no message carries the vehicle's time_boot_ms; its frames are left out", path)
+        log.warning("%s: no message carries the vehicle's time; its frames are left out", path)
         return []
     wall = np.array([a[0] for a in anchors], dtype=float)
     sim = np.maximum.accumulate(np.array([a[1] for a in anchors]))  # a late, older stamp must not go back
     out = []
-    for wall_us, frame, msg in records:
-        own = from_vehicle(msg, system_id) and hasattr(msg, "time_boot_ms")
-        t = msg.time_boot_ms * 1e-3 if own else float(np.interp(wall_us, wall, sim))
+    for (wall_us, frame, msg), own in zip(records, stamps):
+        t = own if own is not None else float(np.interp(wall_us, wall, sim))
         out += frame_messages(frame, msg, t, link, system_id)
     out.sort(key=lambda m: m.log_time_ns)
     return out

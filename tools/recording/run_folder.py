@@ -1,6 +1,7 @@
 """A finished flight's MCAP, written from what it left in its run folder (``tools.flight``): the truth
-log (every HIL step), the flight record (the course), the GCS link's .tlog, plus the statuses a
-``StatusCapture`` kept while it flew.  Writing afterwards costs the flight nothing."""
+log (every HIL step), the flight record (the course), the GCS link's .tlog and the API link's (the
+autopilot writes it only for a recorded flight), plus the statuses a ``StatusCapture`` kept while it
+flew.  Writing afterwards costs the flight nothing."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from guidance.registry import build_course
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME
 from quadpath_interfaces.flight_record import FlightRecord
 from quadpath_interfaces.truth import TruthLog
+from tools.recording import API_TLOG
 from tools.recording.mavlink_traffic import tlog_messages
 from tools.recording.mcap_file import McapFile
 from tools.recording.messages import FlightScene
@@ -43,8 +45,12 @@ def record_run(run_dir: str | Path, out: str | Path, guidance_statuses=(), autop
     rows = (m for row in truth.data.tolist() for m in scene.truth_messages(row))
     statuses = sorted([m for s in guidance_statuses for m in scene.guidance_status(s)] +
                       [m for s in autopilot_statuses for m in scene.autopilot_status(s)], key=lambda m: m.log_time_ns)
-    tlog = run_dir / "gcs.tlog"
-    mavlink = tlog_messages(tlog, "gcs", system_id) if tlog.exists() else []
+    mavlink = []
+    for link, name in (("gcs", "gcs.tlog"), ("api", API_TLOG)):  # the API link's when the flight recorded it
+        tlog = run_dir / name
+        if tlog.exists():
+            mavlink += tlog_messages(tlog, link, system_id)
+    mavlink.sort(key=lambda m: m.log_time_ns)
     config = run_dir / "config.json"
     metadata = {"truth_header": json.dumps(truth.header)}
     if config.exists():
