@@ -14,6 +14,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from quadpath_interfaces.json_values import json_ready
+
 
 @dataclass(frozen=True)
 class PathSpec:
@@ -173,13 +175,4 @@ def _plain(value: Any) -> bool:
 
 def _json_safe(doc: dict) -> str:
     """JSON with NaN/inf written as null (JSON has no NaN)."""
-    def clean(v):
-        if isinstance(v, float) and not math.isfinite(v):
-            return None
-        if isinstance(v, dict):
-            return {k: clean(x) for k, x in v.items()}
-        if isinstance(v, (list, tuple)):
-            return [clean(x) for x in v]
-        return v
-
-    return json.dumps(clean(doc), indent=2)
+    return json.dumps(json_ready(doc), indent=2)

@@ -20,6 +20,8 @@ try:  # Python 3.11+
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
+from quadpath_interfaces.json_values import json_ready
+
 PROFILE_DIR = Path(__file__).with_name("sensor_profiles")
 DEFAULT_PROFILE = "ideal"
 HIL_RATE_HZ = 250.0  # PX4 SITL's HIL_SENSOR rate (DESIGN §4)
@@ -129,15 +131,7 @@ class SensorProfile:
 
     def describe(self) -> dict:
         """The resolved profile, JSON-friendly (∞ as null), for the truth log header and the metrics."""
-        def clean(value):
-            if isinstance(value, float) and math.isinf(value):
-                return None
-            if isinstance(value, dict):
-                return {k: clean(v) for k, v in value.items()}
-            if isinstance(value, (list, tuple)):
-                return [clean(v) for v in value]
-            return value
-        out = clean(asdict(self))
+        out = json_ready(asdict(self))
         out["gps"]["eph_cm"], out["gps"]["epv_cm"] = self.gps.accuracy_cm
         out["magnetometer"]["field_ned_gauss"] = list(self.magnetometer.earth_field_ned)
         return out

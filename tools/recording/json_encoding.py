@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import json
-import math
+
+from quadpath_interfaces.json_values import json_ready
 
 
 def encode(body: dict) -> bytes:
@@ -11,14 +12,4 @@ def encode(body: dict) -> bytes:
     try:
         return json.dumps(body, allow_nan=False, separators=(",", ":")).encode()
     except ValueError:
-        return json.dumps(_finite(body), separators=(",", ":")).encode()
-
-
-def _finite(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
+        return json.dumps(json_ready(body), separators=(",", ":")).encode()
