@@ -206,15 +206,13 @@ class Attached:
             [sys.executable, "-m", "tools.cli", "record", str(out), "--zenoh", stack.ports.zenoh_endpoint,
              "--vehicle", stack.vehicle, "--duration", "3", "--wall-timeout", "90"],
             cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        self.client = ViewerClient(watch_port)
-        self.client.start()
+        self.client = ViewerClient.watching(watch_port)
 
     def poll(self) -> None:
         pass
 
     def close(self) -> None:
-        self.client.stop.set()
-        self.client.join(10)
+        self.client.close()
         try:
             self.output = self.recorder.communicate(timeout=60)[0]
         finally:

@@ -20,35 +20,19 @@ from pathlib import Path
 
 from tools.flight import FlightConfig, fly
 from tools.launch import free_port
+from tools.recording.viewer_client import ViewerClient
 
 MODES = ("plain", "record", "watched")
 
 
-class _Viewer:
-    """A viewer connected for the whole flight (a tools.flight watcher)."""
-
-    def __init__(self, port: int):
-        from tools.recording.viewer_client import ViewerClient
-
-        self.client = ViewerClient(port, wall_s=3600)
-        self.client.start()
-
-    def poll(self) -> None:
-        pass
-
-    def close(self) -> None:
-        self.client.stop.set()
-        self.client.join(10)
-
-
 def one_flight(mode: str, cfg: FlightConfig, run_dir: Path) -> dict:
     kw: dict = {}
-    viewers: list[_Viewer] = []
+    viewers: list[ViewerClient] = []
     if mode == "record":
         kw["mcap"] = run_dir / "flight.mcap"
     elif mode == "watched":
         kw["watch_port"] = port = free_port(socket.SOCK_STREAM)
-        kw["monitor"] = lambda stack: viewers.append(_Viewer(port)) or viewers[-1]
+        kw["monitor"] = lambda stack: viewers.append(ViewerClient.watching(port, wall_s=3600)) or viewers[-1]
     t0 = time.perf_counter()
     m = fly(cfg, run_dir, **kw)
     total = time.perf_counter() - t0
@@ -56,7 +40,7 @@ def one_flight(mode: str, cfg: FlightConfig, run_dir: Path) -> dict:
             "flight_wall_s": m["wall_time_s"], "command_wall_s": total,
             "truth_sha256": hashlib.sha256((run_dir / "truth.bin").read_bytes()).hexdigest(),
             "mcap_bytes": (run_dir / "flight.mcap").stat().st_size if mode == "record" else None,
-            "viewer_messages": sum(viewers[0].client.received.values()) if viewers else None}
+            "viewer_messages": sum(viewers[0].received.values()) if viewers else None}
 
 
 def measure(rounds: int, laps: float, out: Path) -> dict:

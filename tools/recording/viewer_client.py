@@ -28,6 +28,20 @@ class ViewerClient(threading.Thread):
         self.stop = threading.Event()
         self.error = None
 
+    @classmethod
+    def watching(cls, port: int, wall_s: float = 90.0) -> ViewerClient:
+        """Connected for a whole flight: a tools.flight watcher (``poll``, ``close``)."""
+        client = cls(port, wall_s)
+        client.start()
+        return client
+
+    def poll(self) -> None:
+        """A watcher's beat: the client runs on its own thread."""
+
+    def close(self) -> None:
+        self.stop.set()
+        self.join(10)
+
     def run(self) -> None:
         try:
             asyncio.run(self._run())
