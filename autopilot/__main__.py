@@ -100,11 +100,8 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def write_summary(path: Path, fc: FlightController) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    client = fc.lockstep  # a client still registered at exit counts too
-    answered = fc.lockstep_answered + (client.answered if client is not None else 0)
-    misses = fc.lockstep_misses + (client.misses if client is not None else 0)
     summary = {"ticks": fc.costs.ticks, "tick_costs": fc.costs.summary(),
-               "lockstep": {"answered": answered, "misses": misses},
+               "lockstep": fc.lockstep_counts(),
                "links": {ln.name: {"rx": ln.endpoint.rx_messages, "dropped": ln.endpoint.rx_dropped,
                                    "signing_rejected": dict(ln.endpoint.rx_rejected),
                                    "tx_datagrams": ln.endpoint.tx_messages} for ln in fc.links},

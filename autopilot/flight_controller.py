@@ -30,7 +30,7 @@ from autopilot.commands import CommandHandler, Instant, LockstepControl
 from autopilot.estimator import estimate_row, make_estimator
 from autopilot.failsafes import Failsafes
 from autopilot.links import Ids, Link
-from autopilot.lockstep import LockstepClient
+from autopilot.lockstep import LOCKSTEP_COUNTS, SAMPLE_RESEND_S, LockstepClient
 from autopilot.mission import MissionRunner
 from autopilot.mission_transfer import MissionTransfer
 from autopilot.mixer import ThrustTorqueAllocator
@@ -105,8 +105,7 @@ class FlightController:
                                                 lambda: self.on_demand.build(M.MAVLINK_MSG_ID_MISSION_CURRENT))
         self.lockstep: LockstepClient | None = None
         self._lockstep_link: Link | None = None
-        self.lockstep_answered = 0  # over every client of the run (the summary's "lockstep")
-        self.lockstep_misses = 0
+        self._lockstep_counts = dict.fromkeys(LOCKSTEP_COUNTS, 0)  # of the clients that left
         self.time_us = 0
         self.last_tick_us: int | None = None
         self.pending_tick = None
@@ -180,6 +179,13 @@ class FlightController:
         log.info("lockstep client %s:%d registered on %s (ODOMETRY every %d µs)", *addr, link.name, interval_us)
         return M.MAV_RESULT_ACCEPTED
 
+    def lockstep_counts(self) -> dict:
+        """Answers, misses, samples sent again and duplicate answers dropped, over every client of the run
+        (the one still registered included)."""
+        client = self.lockstep
+        return {key: n + (getattr(client, key) if client is not None else 0)
+                for key, n in self._lockstep_counts.items()}
+
     def unregister_lockstep_client(self, reason: str) -> None:
         client = self.lockstep
         if client is None:
@@ -187,8 +193,8 @@ class FlightController:
         self.lockstep, link = None, self._lockstep_link
         self._lockstep_link = None
         log.info("lockstep client left (%s): %d answers, %d misses", reason, client.answered, client.misses)
-        self.lockstep_answered += client.answered
-        self.lockstep_misses += client.misses
+        for key in LOCKSTEP_COUNTS:
+            self._lockstep_counts[key] += getattr(client, key)
         for msg in client.drain():
             self._handle(link, msg, client.address)
 
@@ -196,16 +202,22 @@ class FlightController:
         client, link = self.lockstep, self._lockstep_link
         if client is None or not client.waiting_for(tick_us):
             return
-        deadline = time.perf_counter() + self.lockstep_timeout_s
+        now = time.perf_counter()
+        deadline, resend_at = now + self.lockstep_timeout_s, now + SAMPLE_RESEND_S
         sock = link.endpoint.sock
         while self.lockstep is client and client.waiting_for(tick_us):
-            remaining = deadline - time.perf_counter()
-            if remaining <= 0.0:
+            now = time.perf_counter()
+            if now >= deadline:
                 client.misses += 1
                 self.notify(M.MAV_SEVERITY_CRITICAL, "Offboard client stopped answering")
                 self.unregister_lockstep_client("no answer")
                 return
-            ready = self.waiter.wait([sock], remaining)
+            if now >= resend_at:  # the sample or its answer may have been lost: ask again
+                if (sample := client.awaited_sample()) is not None:
+                    link.endpoint.send(sample)
+                    client.resends += 1
+                resend_at = now + SAMPLE_RESEND_S
+            ready = self.waiter.wait([sock], min(deadline, resend_at) - now)
             self.costs.mark("wait_guidance")
             if ready:
                 for msg, addr in link.endpoint.receive_with_sender():
@@ -358,8 +370,9 @@ class FlightController:
         for link, ids in due:
             if link is self._lockstep_link and M.MAVLINK_MSG_ID_ODOMETRY in ids and self.estimate is not None:
                 ids.remove(M.MAVLINK_MSG_ID_ODOMETRY)
-                link.endpoint.send(odometry_message(t_us, self.estimate))
-                self.lockstep.sample_sent(t_us)
+                sample = odometry_message(t_us, self.estimate)
+                link.endpoint.send(sample)
+                self.lockstep.sample_sent(t_us, sample)
 
     def _motors(self, demand, dt: float) -> list[float]:
         if demand.kind == DemandKind.OFF:

@@ -94,6 +94,8 @@ class OffboardLink:
         self.costs = TickCosts(ACTIVITIES)  # wall time per activity of the flight loop, for quadpath bench
         self._last_heartbeat_t = -math.inf
         self._texts_sent = 0
+        self._last_answer: tuple[int, list] | None = None  # (sample stamp µs, the messages that answered it)
+        self.answers_resent = 0
 
     # --- receiving ------------------------------------------------------------------------------
     def _read(self) -> None:
@@ -128,9 +130,22 @@ class OffboardLink:
         while inbox:
             msg = inbox.popleft()
             if msg.get_type() == "ODOMETRY":
+                if self._answered_already(msg):
+                    continue
                 return msg
             self._apply(msg)
         return None
+
+    def _answered_already(self, sample) -> bool:
+        """A sample sent again (autopilot.lockstep: our answer, or the sample, was lost) is answered again
+        with the same messages, framed anew (new sequence numbers and signatures), and not flown twice."""
+        last = self._last_answer
+        if not self.lockstep or last is None or int(sample.time_usec) != last[0]:
+            return False
+        self.endpoint.send_all(last[1], max_datagram=65000)
+        self.answers_resent += 1
+        log.info("the sample of t=%.3f s came again: answered again", last[0] * 1e-6)
+        return True
 
     def poll(self, timeout_s: float, keep: tuple[str, ...] = ()) -> list:
         """Set-up only: read for up to ``timeout_s``, apply what arrived and return the messages whose
@@ -260,6 +275,7 @@ class OffboardLink:
             self._last_heartbeat_t = state.t
         out.append(self.setpoint_message(stamp_us, setpoint))
         self.endpoint.send_all(out, max_datagram=65000)
+        self._last_answer = (stamp_us, out)
 
     def reply(self, state: VehicleState, messages: list, setpoint, last: bool = False) -> None:
         """Answer a sample (``setpoint`` None: send ``messages`` alone, answering nothing)."""

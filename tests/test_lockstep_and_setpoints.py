@@ -58,6 +58,25 @@ def test_a_stray_answer_waits_for_a_real_sample():
     assert c.due_batches(2000_000)[0] is stray
 
 
+def test_a_copy_of_an_answer_is_dropped_with_its_batch():
+    """A sample sent again makes the client answer it again; whichever copies arrive, one batch flies."""
+    c = LockstepClient(("127.0.0.1", 1), M.MAVLINK_MSG_ID_ODOMETRY, 20000)
+    sample = object()
+    c.sample_sent(100_000, sample)
+    assert c.awaited_sample() is sample
+    arm, sp = command_msg(), setpoint_msg(100)
+    c.receive(arm)
+    c.receive(sp)
+    assert c.awaited_sample() is None and c.samples == {}
+    c.receive(command_msg())  # the copy: its command and its setpoint
+    c.receive(setpoint_msg(100))
+    assert c.duplicates == 1 and c.answered == 1 and c.pending == []
+    c.sample_sent(120_000)
+    nxt = setpoint_msg(120)
+    c.receive(nxt)
+    assert c.due_batches(120_000) == [arm, sp, nxt]  # the copy's command is not applied a second time
+
+
 def test_body_ned_velocity_altitude_yaw_is_the_followers_setpoint():
     sp = decode_position_target(setpoint_msg(0, yaw=-1.2))
     assert sp.velocity_frame == "body" and sp.velocity_xy == (0.5, -0.0)
