@@ -20,6 +20,18 @@ def pytest_configure(config):
         pm.register(pytest_plugin, "quadpath")
 
 
+def pytest_collection_modifyitems(config, items):
+    """The longest tests first (the soak, then the flights over the real processes), the fast unit tests
+    last: the two xdist workers then end together, instead of one finishing a long flight alone while
+    the other idles.  A stable sort: within each group the order stays the files' own."""
+    def weight(item) -> int:
+        if item.get_closest_marker("soak"):
+            return 0
+        return 1 if item.get_closest_marker("integration") else 2
+
+    items.sort(key=weight)
+
+
 @pytest.fixture
 def run_dir(tmp_path, request):
     """A log folder for this test (kept by pytest under its basetemp for post-mortems)."""

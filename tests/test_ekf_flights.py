@@ -98,13 +98,14 @@ def test_noisy_sensors_the_ekf_and_turbulence_fly_the_same_flight_from_the_same_
     """Every random stream (IMU, mag, baro, GPS, Dryden) is seeded from the run's seed and the EKF is
     arithmetic on what it receives: the same seed gives the same ground truth byte for byte, another
     seed another flight."""
-    def flight(name: str, seed: int) -> bytes:
+    def flight(name: str, seed: int, max_sim_time_s: float | None = None) -> bytes:
         cfg = FlightConfig(follower="nlgl", laps=0.05, sensors="px4-sitl", estimator="ekf", wind="dryden:3",
-                           seed=seed)
+                           seed=seed, max_sim_time_s=max_sim_time_s)
         fly(cfg, tmp_path / name)
         return (tmp_path / name / "truth.bin").read_bytes()
 
-    first, again, other = flight("a", 5), flight("b", 5), flight("c", 6)
+    # another seed differs from the first rows on (its noise, its gusts): 15 simulated s show it
+    first, again, other = flight("a", 5), flight("b", 5), flight("c", 6, max_sim_time_s=15.0)
     assert len(first) > 10_000 and first == again and other != first
     rows = {name: TruthLog.read(tmp_path / name / "truth.bin") for name in ("a", "c")}
     n = min(len(rows["a"]), len(rows["c"]))

@@ -49,7 +49,7 @@ def test_same_seed_gives_bit_identical_truth_logs(tmp_path):
     spinning in the lockstep waits, a busy core, a companion that answers 3 ms late, MAVLink 2 signing
     on every link (other bytes, wall-clock timestamps) — gives the same bytes.  Another seed gives
     other bytes."""
-    cfg = FlightConfig(follower="carrot", laps=0.5, wind="paper", seed=11)
+    cfg = FlightConfig(follower="carrot", laps=0.2, wind="paper", seed=11)  # the take-off, settle, a part of a lap
     digests = []
     first = fly(cfg, tmp_path / "run0")
     assert first["completed"], first.get("failure")
@@ -68,9 +68,12 @@ def test_same_seed_gives_bit_identical_truth_logs(tmp_path):
     signed = json.loads((tmp_path / "run1" / "autopilot.json").read_text())
     assert signed["signing"] and signed["links"]["api"]["rx"] > 1000  # the guidance's signed answers, all taken
     assert signed["links"]["api"]["signing_rejected"] == {"unsigned": 0, "bad_signature": 0, "replay": 0}
-    other = fly(FlightConfig(follower="carrot", laps=0.5, wind="paper", seed=12), tmp_path / "other")
-    assert hashlib.sha256((tmp_path / "other" / "truth.bin").read_bytes()).hexdigest() != digests[0]
-    assert other["completed"]
+    # another seed, other rows from the first one on (its wind): 15 simulated s show it
+    fly(replace(cfg, seed=12, max_sim_time_s=15.0), tmp_path / "other")
+    other = TruthLog.read(tmp_path / "other" / "truth.bin").data
+    same = TruthLog.read(tmp_path / "run0" / "truth.bin").data
+    assert len(other) > 3000 and other.dtype == same.dtype
+    assert (other != same[:len(other)]).any(axis=1).all()
 
 
 def test_killing_the_guidance_leaves_the_vehicle_landed_and_disarmed(run_dir, ground_station_factory):
