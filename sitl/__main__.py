@@ -12,12 +12,21 @@ from pathlib import Path
 
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
 from quadpath_interfaces.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE, open_session
+from quadpath_interfaces.fleet import (
+    DEFAULT_SPACING_M,
+    check_spacing,
+    origins_ned,
+    vehicle_file,
+    vehicle_home,
+    vehicle_names,
+)
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import COMP_SIMULATOR, LOOPBACK, UdpEndpoint
 from quadpath_interfaces.truth import AIR_VELOCITY_COLUMNS
-from sitl.hil_link import HilServer, RunLimits
+from sitl.hil_link import HilServer, RunLimits, Vehicle
 from sitl.sensor_profile import DEFAULT_PROFILE, builtin_profiles, load_sensor_profile
 from sitl.sensors import SensorSuite
+from sitl.separation import SeparationMonitor
 from sitl.simulation import InitialState, Simulation
 from sitl.truth import TruthRecorder
 from sitl.wind import WIND_SPELLINGS, check_wind_spec, make_wind
@@ -35,7 +44,16 @@ def wind_spec(text: str) -> str:
 
 def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m sitl", description=__doc__)
-    ap.add_argument("--port", type=int, default=4560, help="UDP port of the simulator protocol (default 4560)")
+    ap.add_argument("--port", type=int, default=4560,
+                    help="UDP port of the simulator protocol (default 4560; vehicle i of several: PORT+i)")
+    ap.add_argument("--vehicles", type=int, default=1, metavar="N",
+                    help="vehicles in the world, stepped on one clock (default 1)")
+    ap.add_argument("--vehicle-names", metavar="A,B,...",
+                    help="their names in the zenoh keys (default: --vehicle alone, quad0..quad{N-1} for several)")
+    ap.add_argument("--spacing", type=float, default=DEFAULT_SPACING_M, metavar="M",
+                    help=f"m between neighbours' origins (default {DEFAULT_SPACING_M:g}, PX4's Gazebo row)")
+    ap.add_argument("--row-bearing-deg", type=float, default=0.0, metavar="DEG",
+                    help="the row's bearing from north: vehicle i's origin is i*spacing along it (default 0)")
     ap.add_argument("--airframe", default=DEFAULT_AIRFRAME, help="airframe name or .toml file")
     ap.add_argument("--home", type=Home.parse, default=Home(), help="lat,lon,alt of the local origin")
     ap.add_argument("--spawn", default="0,0,0", help="initial position north,east,down in m")
@@ -50,7 +68,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                       help="step as fast as the autopilot answers (default)")
     mode.add_argument("--realtime", dest="lockstep", action="store_false", help="pace steps to the wall clock")
     ap.add_argument("--speed", type=float, default=1.0, help="real-time speed factor")
-    ap.add_argument("--truth-log", type=Path, help="write the ground-truth log of every HIL step here")
+    ap.add_argument("--truth-log", type=Path, help="write the ground-truth log of every HIL step here "
+                                                   "(several vehicles: one each, FILE's stem + _NAME)")
     ap.add_argument("--summary", type=Path, help="write the run summary (times, real-time factor) here")
     ap.add_argument("--end-after-disarm", type=float, help="end the run this many simulated s after disarm")
     ap.add_argument("--max-sim-time", type=float, help="end the run at this simulated time (s)")
@@ -70,6 +89,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     args.initial = InitialState(n, e, d, math.radians(args.spawn_yaw_deg), args.airborne)
     if args.speed <= 0:
         ap.error("--speed must be positive")
+    try:
+        given = args.vehicle_names.split(",") if args.vehicle_names else None
+        args.names = [args.vehicle] if args.vehicles == 1 and not given else vehicle_names(args.vehicles, given)
+        args.origins = origins_ned(args.vehicles, args.spacing, math.radians(args.row_bearing_deg))
+    except ValueError as exc:
+        ap.error(str(exc))
     return args
 
 
@@ -82,27 +107,74 @@ def main(argv=None) -> int:
         log.error("%s", exc)
         return 2
     try:
-        sensors = SensorSuite(args.home, load_sensor_profile(args.sensors), seed=args.seed)
-    except ValueError as exc:  # SensorProfileError: one line naming the file and key; or a negative seed
+        load_sensor_profile(args.sensors)
+    except ValueError as exc:  # SensorProfileError: one line naming the file and key
         log.error("%s", exc)
         return 2
-    wind = make_wind(args.wind, args.seed)
+    count = len(args.names)
+    if count > 1:
+        try:
+            check_spacing(args.spacing, 2.0 * airframe.arm_length)
+        except ValueError as exc:
+            log.error("%s", exc)
+            return 2
+    session = None
+    if not args.no_zenoh:
+        session = open_session(listen=[args.zenoh_listen], connect=args.zenoh_connect)
+    vehicles: list[Vehicle] = []
+    try:
+        for i, (name, origin) in enumerate(zip(args.names, args.origins)):
+            vehicle = make_vehicle(args, airframe, i, name, origin, session)
+            if vehicle is None:
+                return 2
+            vehicles.append(vehicle)
+        separation = SeparationMonitor(args.names, [airframe.arm_length] * count) if count > 1 else None
+        server = HilServer(vehicles, lockstep=args.lockstep, speed=args.speed,
+                           limits=RunLimits(args.end_after_disarm, args.max_sim_time),
+                           summary_path=args.summary, spin_s=args.spin_us * 1e-6, separation=separation)
+
+        def stop(signum, _frame):
+            log.info("signal %d: stopping", signum)
+            server.finished = True
+
+        signal.signal(signal.SIGTERM, stop)
+        signal.signal(signal.SIGINT, stop)
+        gc.freeze()  # what start-up built lives for the run: keep it out of every collection
+        server.run()
+    finally:
+        for vehicle in vehicles:
+            vehicle.link.close()
+        if session is not None:
+            session.close()
+    return 0
+
+
+def make_vehicle(args, airframe, index: int, name: str, origin: tuple, session) -> Vehicle | None:
+    """Vehicle ``index`` of the world: its simulation at its spawn (local frame), sensors about its
+    own home, truth log, control plane and link on port PORT+index (None: an error, logged)."""
+    count = len(args.names)
+    home = vehicle_home(args.home, origin)
+    try:
+        # several vehicles: independent sensor noise, one stream family per vehicle (the first keeps the run's)
+        sensors = SensorSuite(home, load_sensor_profile(args.sensors), seed=args.seed, vehicle_index=index)
+    except ValueError as exc:  # SensorProfileError: one line naming the file and key; or a negative seed
+        log.error("%s", exc)
+        return None
+    wind = make_wind(args.wind, args.seed)  # the same air for all: each vehicle's own copy of the one history
     sim = Simulation(airframe, wind)
     try:
         sim.place(args.initial)
     except ValueError as exc:
         log.error("%s", exc)
-        return 2
-    session = None
+        return None
     control = None
-    if not args.no_zenoh:
+    if session is not None:
         from sitl.control_plane import ControlPlane
 
-        session = open_session(listen=[args.zenoh_listen], connect=args.zenoh_connect)
-        control = ControlPlane(session, args.vehicle)
+        control = ControlPlane(session, name)
     header = {
         "airframe": airframe.name,
-        "home": list(args.home),
+        "home": list(home),
         "initial_state": {"position_ned": [args.initial.north, args.initial.east, args.initial.down],
                           "yaw_deg": args.spawn_yaw_deg, "airborne": args.airborne},
         "wind": wind.describe(),
@@ -111,31 +183,20 @@ def main(argv=None) -> int:
         "hil_period_us": sim.hil_period_us,
         "start_time_s": 0.0,
     }
-    recorder = TruthRecorder(args.truth_log, header, session, args.vehicle, args.truth_every,
+    if count > 1:  # where this vehicle's local frame sits in the world (fleet): only among several
+        header["fleet"] = {"vehicle": name, "index": index, "vehicles": list(args.names), "origin_ned": list(origin),
+                           "world_home": list(args.home)}
+    truth_log = vehicle_file(args.truth_log, name, count) if args.truth_log else None
+    recorder = TruthRecorder(truth_log, header, session, name, args.truth_every,
                              extra_columns=AIR_VELOCITY_COLUMNS if wind.kind == "velocity" else ())
+    port = args.port + index
     try:
-        endpoint = UdpEndpoint((LOOPBACK, args.port), None, system_id=1, component_id=COMP_SIMULATOR, name="hil")
+        endpoint = UdpEndpoint((LOOPBACK, port), None, system_id=1, component_id=COMP_SIMULATOR, name="hil")
     except OSError as exc:
-        log.error("cannot bind udp %s:%d: %s", LOOPBACK, args.port, exc)
-        return 2
-    server = HilServer(sim, endpoint, sensors, recorder, control, lockstep=args.lockstep,
-                       speed=args.speed, limits=RunLimits(args.end_after_disarm, args.max_sim_time),
-                       summary_path=args.summary, spin_s=args.spin_us * 1e-6)
-
-    def stop(signum, _frame):
-        log.info("signal %d: stopping", signum)
-        server.finished = True
-
-    signal.signal(signal.SIGTERM, stop)
-    signal.signal(signal.SIGINT, stop)
-    try:
-        gc.freeze()  # what start-up built lives for the run: keep it out of every collection
-        server.run()
-    finally:
-        endpoint.close()
-        if session is not None:
-            session.close()
-    return 0
+        log.error("cannot bind udp %s:%d: %s", LOOPBACK, port, exc)
+        return None
+    return Vehicle(name, sim, endpoint, sensors, recorder, control, origin_ned=tuple(origin),
+                   label=f"{name}: " if count > 1 else "")
 
 
 if __name__ == "__main__":

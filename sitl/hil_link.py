@@ -5,6 +5,10 @@ messages (HIL_SENSOR last), waits for HIL_ACTUATOR_CONTROLS with the same time_u
 truth, and steps the physics — the PX4 lockstep contract (DESIGN §5).  In real-time mode it also
 paces the steps to the wall clock (× a speed factor).  Nothing else advances simulated time.
 
+Several vehicles share the world and its clock (quadpath_interfaces.fleet): each has its own
+simulation, link (port 4560+i), sensors and truth log, and a step happens when every autopilot has
+answered its sensors of that step — so the vehicles' positions belong to the same instants.
+
 An autopilot that stops answering stops the simulation where it is: the step waits (its sensors sent
 again every ``reply_timeout_s``).  One that still heartbeats is holding time; one silent for
 AUTOPILOT_LOSS_S is lost: the truth log is flushed to its last step, and SIGTERM ends the process
@@ -19,10 +23,12 @@ import select
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from quadpath_interfaces.mavlink import SocketWaiter, UdpEndpoint, mavlink
 from quadpath_interfaces.tick_costs import TickCosts
 from sitl.sensors import SensorSuite
+from sitl.separation import SeparationMonitor
 from sitl.simulation import Simulation
 
 log = logging.getLogger(__name__)
@@ -68,91 +74,155 @@ class PacingStats:
         }
 
 
+@dataclass(eq=False)
+class Vehicle:
+    """One vehicle of the world as the simulator serves it: its simulation, its autopilot's link, its
+    sensors, truth record and control plane, and what the simulator knows of its autopilot.  The
+    world's pause, resume and end (``paused``, ``pause_at``, ``finished``, ``run_for``) are the
+    server's: a control plane given a vehicle pauses the whole world, as there is one clock."""
+
+    name: str
+    sim: Simulation
+    link: UdpEndpoint
+    sensors: SensorSuite
+    recorder: Any  # sitl.truth.TruthRecorder
+    control: Any = None  # sitl.control_plane.ControlPlane
+    origin_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)  # its local frame's origin in the world's
+    label: str = ""  # what its log lines start with ("" alone in the world, "quad1: " among several)
+    server: Any = None  # the HilServer, set by it
+    reply_waiter: SocketWaiter = field(default_factory=SocketWaiter)  # its actuator reply: poll, then sleep
+    ground_truth_every: int = 1  # HIL_STATE_QUATERNION every step unless the autopilot asks otherwise
+    was_armed: bool = False
+    disarmed_at: float | None = None
+    autopilot_seen: bool = False
+    heard_wall: float = 0.0  # the last datagram from its autopilot (wall clock)
+    heartbeat_wall: float = 0.0  # its last HEARTBEAT
+
+    @property
+    def paused(self) -> bool:
+        return self.server.paused
+
+    @paused.setter
+    def paused(self, value: bool) -> None:
+        self.server.paused = value
+
+    @property
+    def pause_at(self) -> float | None:
+        return self.server.pause_at
+
+    @pause_at.setter
+    def pause_at(self, value: float | None) -> None:
+        self.server.pause_at = value
+
+    @property
+    def finished(self) -> bool:
+        return self.server.finished
+
+    def run_for(self, seconds: float) -> None:
+        self.server.run_for(seconds)
+
+
 class HilServer:
-    def __init__(self, sim: Simulation, endpoint: UdpEndpoint, sensors: SensorSuite, recorder,
-                 control_plane=None, lockstep: bool = True, speed: float = 1.0,
+    def __init__(self, vehicles: list[Vehicle], lockstep: bool = True, speed: float = 1.0,
                  limits: RunLimits | None = None, summary_path: Path | None = None,
-                 reply_timeout_s: float = 1.0, spin_s: float = 0.0):
-        self.sim = sim
-        self.link = endpoint
-        self.sensors = sensors
-        self.recorder = recorder
-        self.control = control_plane
+                 reply_timeout_s: float = 1.0, spin_s: float = 0.0, separation: SeparationMonitor | None = None):
+        """``separation``: watches the vehicles' distances each step (several vehicles only)."""
+        self.vehicles = vehicles
+        for v in vehicles:
+            v.server = self
+            v.reply_waiter = SocketWaiter(spin_s)
+        self.sim = vehicles[0].sim  # the world's clock: every vehicle's simulation steps together
+        self.separation = separation
         self.lockstep = lockstep
         self.speed = speed
         self.limits = limits or RunLimits()
         self.summary_path = summary_path
         self.reply_timeout = reply_timeout_s
-        self.reply_waiter = SocketWaiter(spin_s)  # the actuator reply: poll before sleeping
         self.paused = False
         self.pause_at: float | None = None  # simulated time at which to pause by itself
-        self.ground_truth_every = 1  # HIL_STATE_QUATERNION every step unless the autopilot asks otherwise
         self.stats = PacingStats()
-        self._was_armed = False
-        self._disarmed_at: float | None = None
-        self._autopilot_seen = False
-        self._heard_wall = 0.0  # the last datagram from the autopilot (wall clock)
-        self._heartbeat_wall = 0.0  # its last HEARTBEAT
         self.finished = False
 
     # --- the loop -------------------------------------------------------------------------------
     def run(self) -> None:
-        log.info("simulator waiting for an autopilot on udp %s:%d", *self.link.sock.getsockname())
-        while not self._autopilot_seen and not self.finished:
-            self._service(timeout=0.05)
+        for v in self.vehicles:
+            log.info("%ssimulator waiting for an autopilot on udp %s:%d", v.label, *v.link.sock.getsockname())
+        for v in self.vehicles:
+            while not v.autopilot_seen and not self.finished:
+                self._service(v, timeout=0.05)
         pace_origin_wall = time.perf_counter()
         pace_origin_sim = self.sim.t
         while not self.finished:
             if self.paused:
-                self._service(timeout=0.05)
+                self._service_all(timeout=0.05)
                 pace_origin_wall, pace_origin_sim = time.perf_counter(), self.sim.t
                 continue
             if not self.lockstep:  # real time: wait for this step's moment on the wall clock
                 due = pace_origin_wall + (self.sim.t - pace_origin_sim) / self.speed
                 while (delay := due - time.perf_counter()) > 0 and not self.paused:
-                    self._service(timeout=delay)
+                    self._service_all(timeout=delay)
             if self.paused:
                 continue
-            obs = self._exchange()
+            observations = self._exchange()
             if self.finished:
                 break
             costs = self.stats.costs
-            self.recorder.record(self.sim.truth_row(obs))
+            for v, obs in zip(self.vehicles, observations):
+                v.recorder.record(v.sim.truth_row(obs))
+            if self.separation is not None:
+                self._watch_separation(observations)
             costs.mark("truth")
-            self.sim.advance()
+            for v in self.vehicles:
+                v.sim.advance()
             costs.mark("physics")
             costs.tick()
             self.stats.steps += 1
             self._check_limits()
         self.finish()
 
-    def _exchange(self):
-        """Send this step's sensors and wait for the matching actuator message; return the step's
-        observation (for the truth log)."""
-        sim, costs, link = self.sim, self.stats.costs, self.link
-        obs = sim.observe()
-        msgs = self.sensors.messages(sim.hil_step, obs, self.ground_truth_every)
-        costs.mark("sensors")
-        frames = [link.frame(m) for m in msgs]
-        costs.mark("encode")
-        link.send_frames(frames)
-        costs.mark("send")
-        sent = asked = time.perf_counter()
-        self.recorder.publish_pending(sim.t)  # while the autopilot computes
+    def _exchange(self) -> list:
+        """Send this step's sensors to every autopilot, then wait for each one's matching actuator
+        message; return the step's observations (for the truth logs)."""
+        costs = self.stats.costs
+        sent = []
+        for v in self.vehicles:
+            sim, link = v.sim, v.link
+            obs = sim.observe()
+            msgs = v.sensors.messages(sim.hil_step, obs, v.ground_truth_every)
+            costs.mark("sensors")
+            frames = [link.frame(m) for m in msgs]
+            costs.mark("encode")
+            link.send_frames(frames)
+            costs.mark("send")
+            sent.append((obs, frames))
+        asked = time.perf_counter()
+        for v in self.vehicles:
+            v.recorder.publish_pending(v.sim.t)  # while the autopilots compute
         costs.mark("truth")
+        observations = []
+        for v, (obs, frames) in zip(self.vehicles, sent):  # in turn: the others' answers wait in their sockets
+            if not self._await_actuators(v, frames, asked):
+                break
+            observations.append(obs)
+        return observations
+
+    def _await_actuators(self, v: Vehicle, frames: list, asked: float) -> bool:
+        """Wait for ``v``'s actuator message of this step and apply it (False: the run finished first)."""
+        sim, costs, link = v.sim, self.stats.costs, v.link
+        sent = asked
         lost = held = False
         while not self.finished:
-            reply = self._service(timeout=min(self.reply_timeout, LOSS_CHECK_S), want_actuators_for=sim.t_us)
+            reply = self._service(v, timeout=min(self.reply_timeout, LOSS_CHECK_S), want_actuators_for=sim.t_us)
             if reply is not None:
                 if lost:
-                    log.info("the autopilot answers again (t=%.3f s)", sim.t)
+                    log.info("%sthe autopilot answers again (t=%.3f s)", v.label, sim.t)
                 if self.stats.started_wall is None:
                     self.stats.started_wall = time.perf_counter()
                     costs.restart()  # the run starts at the autopilot's first answer
                 armed = bool(reply.mode & ARMED_FLAG)
                 sim.apply_actuators(reply.controls, armed)
-                self._track_arming(armed)
-                return obs
+                self._track_arming(v, armed)
+                return True
             now = time.perf_counter()
             if now - sent >= self.reply_timeout:
                 self.stats.resends += 1
@@ -160,34 +230,51 @@ class HilServer:
                     self.stats.resends_running += 1
                 link.send_frames(frames)  # the autopilot may have restarted or dropped a datagram
                 sent = now
-                if not held and not lost and self._heartbeat_wall > asked:
+                if not held and not lost and v.heartbeat_wall > asked:
                     held = True
-                    log.info("the autopilot holds t=%.3f s (it still sends heartbeats)", sim.t)
-            if not lost and now - max(self._heard_wall, asked) >= AUTOPILOT_LOSS_S:
+                    log.info("%sthe autopilot holds t=%.3f s (it still sends heartbeats)", v.label, sim.t)
+            if not lost and now - max(v.heard_wall, asked) >= AUTOPILOT_LOSS_S:
                 lost = True  # time stops here; the log holds every step taken, whatever happens next
-                self.recorder.flush()
-                log.warning("autopilot lost: nothing from it for %.1f s at t=%.3f s; stepping stopped, "
-                            "truth log complete to its last step (%d rows)", AUTOPILOT_LOSS_S, sim.t,
-                            self.recorder.rows)
+                for other in self.vehicles:
+                    other.recorder.flush()
+                log.warning("%sautopilot lost: nothing from it for %.1f s at t=%.3f s; stepping stopped, "
+                            "truth log complete to its last step (%d rows)", v.label, AUTOPILOT_LOSS_S, sim.t,
+                            v.recorder.rows)
+        return False
 
-    def _service(self, timeout: float, want_actuators_for: int | None = None):
-        """Read the link and the control plane for at most ``timeout`` s; return a matching reply."""
+    def _service_all(self, timeout: float) -> None:
+        """Read every vehicle's link and control plane for about ``timeout`` s (paused, or pacing)."""
+        if len(self.vehicles) == 1:
+            self._service(self.vehicles[0], timeout)
+            return
+        deadline = time.perf_counter() + timeout
+        while True:
+            for v in self.vehicles:
+                self._service(v, 0.0)
+            left = deadline - time.perf_counter()
+            if left <= 0.0 or self.finished:
+                return
+            select.select([v.link.sock for v in self.vehicles], [], [], min(left, 0.05))
+
+    def _service(self, v: Vehicle, timeout: float, want_actuators_for: int | None = None):
+        """Read ``v``'s link and every control plane for at most ``timeout`` s; return a matching reply."""
         deadline = time.perf_counter() + timeout
         costs = self.stats.costs
         while True:
-            if self.control is not None:
-                self.control.poll(self)
-                costs.mark("control_plane")
+            for each in self.vehicles:
+                if each.control is not None:
+                    each.control.poll(each)
+                    costs.mark("control_plane")
             slice_s = max(0.0, min(deadline - time.perf_counter(), 0.05))
             if want_actuators_for is not None:
-                readable = self.reply_waiter.wait([self.link.sock], slice_s)
+                readable = v.reply_waiter.wait([v.link.sock], slice_s)
             else:
-                readable = select.select([self.link.sock], [], [], slice_s)[0]
+                readable = select.select([v.link.sock], [], [], slice_s)[0]
             costs.mark("wait")
             if readable:
-                self._heard_wall = time.perf_counter()
-                for msg in self.link.receive():
-                    got = self._handle(msg, want_actuators_for)
+                v.heard_wall = time.perf_counter()
+                for msg in v.link.receive():
+                    got = self._handle(v, msg, want_actuators_for)
                     if got is not None:
                         costs.mark("receive")
                         return got
@@ -195,42 +282,50 @@ class HilServer:
             if time.perf_counter() >= deadline or self.finished:
                 return None
 
-    def _handle(self, msg, want_actuators_for):
+    def _handle(self, v: Vehicle, msg, want_actuators_for):
         kind = msg.get_type()
         if kind == "HIL_ACTUATOR_CONTROLS":
-            self._autopilot_seen = True
+            v.autopilot_seen = True
             if want_actuators_for is not None and msg.time_usec == want_actuators_for:
                 return msg
         elif kind == "HEARTBEAT":
-            self._heartbeat_wall = time.perf_counter()
-            if not self._autopilot_seen:
-                log.info("autopilot connected (sys %d)", msg.get_srcSystem())
-            self._autopilot_seen = True
+            v.heartbeat_wall = time.perf_counter()
+            if not v.autopilot_seen:
+                log.info("%sautopilot connected (sys %d)", v.label, msg.get_srcSystem())
+            v.autopilot_seen = True
         elif kind == "COMMAND_LONG" and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            self._set_interval(msg)
+            self._set_interval(v, msg)
         return None
 
-    def _set_interval(self, msg) -> None:
+    def _set_interval(self, v: Vehicle, msg) -> None:
         result = mavlink.MAV_RESULT_ACCEPTED
         if int(msg.param1) == mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
             interval_us = msg.param2
             if interval_us < 0:
-                self.ground_truth_every = 0
+                v.ground_truth_every = 0
             elif interval_us == 0:
-                self.ground_truth_every = 1
+                v.ground_truth_every = 1
             else:
-                self.ground_truth_every = max(round(interval_us / self.sim.hil_period_us), 1)
+                v.ground_truth_every = max(round(interval_us / v.sim.hil_period_us), 1)
         else:
             result = mavlink.MAV_RESULT_UNSUPPORTED
-        self.link.send(mavlink.MAVLink_command_ack_message(msg.command, result, 255, 0,
-                                                           msg.get_srcSystem(), msg.get_srcComponent()))
+        v.link.send(mavlink.MAVLink_command_ack_message(msg.command, result, 255, 0,
+                                                        msg.get_srcSystem(), msg.get_srcComponent()))
+
+    def _watch_separation(self, observations) -> None:
+        """The vehicles' world positions (origin + local NED) to the separation monitor."""
+        positions = []
+        for v, obs in zip(self.vehicles, observations):
+            (n, e, d), (on, oe, od) = obs.position_ned, v.origin_ned
+            positions.append((on + n, oe + e, od + d))
+        self.separation.observe(self.sim.t, positions)
 
     # --- ending ---------------------------------------------------------------------------------
-    def _track_arming(self, armed: bool) -> None:
+    def _track_arming(self, v: Vehicle, armed: bool) -> None:
         if armed:
-            self._was_armed, self._disarmed_at = True, None
-        elif self._was_armed and self._disarmed_at is None:
-            self._disarmed_at = self.sim.t
+            v.was_armed, v.disarmed_at = True, None
+        elif v.was_armed and v.disarmed_at is None:
+            v.disarmed_at = v.sim.t
 
     def run_for(self, seconds: float) -> None:
         """Resume now and pause by itself after exactly ``seconds`` of simulated time."""
@@ -245,18 +340,25 @@ class HilServer:
         if lim.max_sim_time_s is not None and t >= lim.max_sim_time_s - 1e-9:
             log.info("simulated time limit %.1f s reached", lim.max_sim_time_s)
             self.finished = True
-        if (lim.end_after_disarm_s is not None and self._disarmed_at is not None
-                and t >= self._disarmed_at + lim.end_after_disarm_s - 1e-9):
-            log.info("run ends %.1f s after disarm (t = %.3f s)", lim.end_after_disarm_s, t)
-            self.finished = True
+        if lim.end_after_disarm_s is not None:  # every vehicle that was armed has disarmed (one: that one)
+            disarmed = [v.disarmed_at for v in self.vehicles if v.was_armed]
+            if disarmed and None not in disarmed and t >= max(disarmed) + lim.end_after_disarm_s - 1e-9:
+                log.info("run ends %.1f s after disarm (t = %.3f s)", lim.end_after_disarm_s, t)
+                self.finished = True
 
     def summary(self) -> dict:
         out = self.stats.summary(self.sim)
-        out["truth_rows"] = self.recorder.rows
+        out["truth_rows"] = self.vehicles[0].recorder.rows
+        if len(self.vehicles) > 1:
+            out["vehicles"] = [{"name": v.name, "origin_ned": list(v.origin_ned), "truth_rows": v.recorder.rows}
+                               for v in self.vehicles]
+        if self.separation is not None:
+            out.update(self.separation.summary())
         return out
 
     def finish(self) -> None:
-        self.recorder.close()
+        for v in self.vehicles:
+            v.recorder.close()
         summary = self.summary()
         if self.summary_path is not None:
             self.summary_path.parent.mkdir(parents=True, exist_ok=True)

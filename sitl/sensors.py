@@ -69,14 +69,18 @@ def isa_temperature_c(altitude_m: float) -> float:
     return 15.0 - 0.0065 * altitude_m
 
 
-def stream_rng(seed: int, stream: str) -> np.random.Generator:
-    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(STREAM_DOMAIN, STREAMS.index(stream))))
+def stream_rng(seed: int, stream: str, vehicle_index: int = 0) -> np.random.Generator:
+    """One sensor stream's generator; vehicle i > 0 of a world gets its own family (its own sensors),
+    vehicle 0 the run's (what a vehicle alone always drew)."""
+    key = (STREAM_DOMAIN, STREAMS.index(stream)) + ((vehicle_index,) if vehicle_index else ())
+    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=key))
 
 
 class SensorSuite:
     def __init__(self, home: Home, profile: SensorProfile | None = None, seed: int = 0,
-                 hil_rate_hz: float = 250.0):
+                 hil_rate_hz: float = 250.0, vehicle_index: int = 0):
         self.home = home
+        self.vehicle_index = vehicle_index  # among several vehicles: whose noise (stream_rng)
         self.profile = profile if profile is not None else load_sensor_profile(DEFAULT_PROFILE)
         self.hil_rate_hz = hil_rate_hz
         p = self.profile
@@ -107,7 +111,7 @@ class SensorSuite:
             tau = b.drift_correlation_time_s
             drift_rw = random_walk_for(b.drift_sigma_pa, tau) if b.drift_sigma_pa else 0.0
             self.baro_noise = ScalarNoise(b.noise_pa, drift_rw, tau, b.drift_pa_per_s, self.baro_every * hil_dt,
-                                          stream_rng(self.seed, "barometer"))
+                                          stream_rng(self.seed, "barometer", self.vehicle_index))
         gps_dt = self.gps_every * hil_dt
         self.gps_position_noise = self._axis(_gps_model(gps.position_noise_m, gps.position_bias_sigma_m,
                                                         gps.position_bias_correlation_time_s), gps_dt, "gps_position")
@@ -117,7 +121,7 @@ class SensorSuite:
         self._gps_history = deque(maxlen=self.gps_delay_steps + 1)
 
     def _axis(self, model: AxisNoiseModel, dt: float, stream: str) -> AxisNoise | None:
-        return None if model.silent else AxisNoise(model, dt, stream_rng(self.seed, stream))
+        return None if model.silent else AxisNoise(model, dt, stream_rng(self.seed, stream, self.vehicle_index))
 
     def gps_on(self, t: float) -> bool:
         return self.gps_available and not any(e.active(t) for e in self.gps_gap_events)

@@ -15,6 +15,7 @@ from guidance.followers import FOLLOWERS, FollowerError
 from guidance.parameters import ParameterError, parse_assignment, read_params_file
 from guidance.registry import MISSION, follower_class
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
+from quadpath_interfaces.fleet import DEFAULT_SPACING_M, check_spacing, vehicle_names
 from quadpath_interfaces.signing import SigningKey, load_key_file, write_key
 from sitl.sensor_profile import load_sensor_profile
 from sitl.wind import WIND_SPELLINGS, check_wind_spec
@@ -57,6 +58,24 @@ def key_value(text: str) -> tuple[str, str]:
         return parse_assignment(text)
     except ParameterError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_fleet_arguments(parser, how: str) -> None:
+    """``--vehicles N``, ``--vehicle-names``, ``--spacing`` (quadpath_interfaces.fleet)."""
+    parser.add_argument("--vehicles", type=int, default=1, metavar="N",
+                        help=f"vehicles in one world on one simulated clock (default 1): {how}")
+    parser.add_argument("--vehicle-names", type=lambda t: t.split(","), metavar="A,B,...",
+                        help="their zenoh names (default quad alone, quad0..quad{N-1} for several)")
+    parser.add_argument("--spacing", type=float, default=DEFAULT_SPACING_M, metavar="M",
+                        help=f"m between neighbours' origins (default {DEFAULT_SPACING_M:g}, PX4's Gazebo row)")
+
+
+def check_fleet(args, airframe: str) -> list[str]:
+    """The vehicles' names, after checking the fleet's arguments (ValueError: one line)."""
+    names = vehicle_names(args.vehicles, args.vehicle_names)
+    if len(names) > 1:
+        check_spacing(args.spacing, 2.0 * load_airframe(airframe).arm_length)
+    return names
 
 
 def build_parser() -> Parser:
@@ -104,6 +123,7 @@ def build_parser() -> Parser:
                    help=f"record the flight in MCAP for Foxglove (alone: {FLIGHT_MCAP} in the run folder)")
     f.add_argument("--watch", type=int, nargs="?", const=LIVE_VIEW_PORT, metavar="PORT",
                    help=f"serve a Foxglove live view on ws://127.0.0.1:PORT (default {LIVE_VIEW_PORT})")
+    add_fleet_arguments(f, "each flies the path from its own origin, a row to the right of the path start")
 
     u = sub.add_parser("up", help="start sitl + autopilot (real time) for QGroundControl, MAVProxy, MAVSDK")
     u.add_argument("--lockstep", action="store_true", help="lockstep instead of real time")
@@ -131,6 +151,7 @@ def build_parser() -> Parser:
     u.add_argument("--record", type=Path, metavar="FILE.mcap", help="record truth and statuses in MCAP until stopped")
     u.add_argument("--watch", type=int, nargs="?", const=LIVE_VIEW_PORT, metavar="PORT",
                    help=f"serve a Foxglove live view on ws://127.0.0.1:PORT (default {LIVE_VIEW_PORT})")
+    add_fleet_arguments(u, "their origins a row to the north; vehicle i on the ports + i, MAV_SYS_ID i+1")
 
     r = sub.add_parser("record", help="attach to a running stack over zenoh and record it in MCAP (Foxglove)")
     r.add_argument("file", type=Path, metavar="FILE.mcap")
@@ -270,10 +291,13 @@ def cmd_fly(args) -> int:
                        mission=str(args.mission) if args.mission else None, follower_timeout_s=args.follower_timeout,
                        signing_key=str(args.signing_key) if args.signing_key else None,
                        battery_charge=args.battery_charge, sensors=sensor_profile_argument(args.sensors),
-                       estimator=args.estimator)
+                       estimator=args.estimator, vehicles=args.vehicles, vehicle_names=args.vehicle_names,
+                       spacing_m=args.spacing)
     try:
         check_flight(cfg, explicit_laps=args.laps)
         load_key_file(cfg.signing_key)
+        if len(check_fleet(args, cfg.airframe)) > 1 and (cfg.mission or args.record or args.watch is not None):
+            raise ValueError("--vehicles: a mission, --record and --watch are for one vehicle")
     except (ValueError, FollowerError) as exc:  # unknown names, parameters, refusals: before anything starts
         return misuse(str(exc))
     if cfg.laps <= 0 or cfg.speed <= 0 or cfg.follower_timeout_s <= 0:
@@ -303,7 +327,7 @@ def cmd_fly(args) -> int:
         bar.close()
     if metrics.get("casualty_report"):
         print(f"quadpath fly: {metrics['casualty_report']}", file=sys.stderr)
-    print(format_metrics(metrics))
+    print(format_metrics(metrics) if "vehicles" not in metrics else format_fleet_metrics(metrics))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(metrics, indent=2))
@@ -372,6 +396,32 @@ def format_metrics(m: dict) -> str:
                      f"{_fmt(paper['mean_speed_mps'], '9.3f')}")
     lines.append(f"compute {_fmt(m.get('compute_us_mean'), '.1f')} µs/call · sim {_fmt(m.get('sim_time_s'), '.1f')} s"
                  f" · wall {_fmt(m.get('wall_time_s'), '.1f')} s · {_fmt(m.get('realtime_factor'), '.1f')}× real time")
+    return "\n".join(lines)
+
+
+def format_fleet_metrics(m: dict) -> str:
+    """``fly --vehicles N``: one row per vehicle (its last lap, as a single flight's contract keys),
+    then the minimum separation and any contact."""
+    lines = [f"{m.get('follower')} on the {m.get('path')}, {m.get('vehicle_count')} vehicles: "
+             f"{'all completed' if m.get('completed') else 'NOT all completed'}"]
+    lines.append(f"{'vehicle':>8} {'done':>4} {'time s':>8} {'mean d m':>9} {'max d m':>8} {'|yaw| °':>8} "
+                 f"{'speed m/s':>9} {'effort %/s':>10}")
+    for v in m.get("vehicles", []):
+        lines.append(f"{v.get('vehicle'):>8} {'yes' if v.get('completed') else 'no':>4} "
+                     f"{_fmt(v.get('lap_time_s'), '8.2f')} {_fmt(v.get('mean_distance_m'), '9.4f')} "
+                     f"{_fmt(v.get('max_distance_m'), '8.4f')} {_fmt(v.get('mean_abs_yaw_error_deg'), '8.2f')} "
+                     f"{_fmt(v.get('mean_speed_mps'), '9.3f')} {_fmt(v.get('control_effort'), '10.2f')}"
+                     + (f"  ({v['failure']})" if v.get("failure") else ""))
+    pair = m.get("min_separation_pair") or ["-", "-"]
+    touch = _fmt(m.get("contact_distance_m"), ".3f")
+    lines.append(f"minimum separation {_fmt(m.get('min_separation_m'), '.3f')} m ({pair[0]}-{pair[1]} at "
+                 f"t = {_fmt(m.get('min_separation_t_s'), '.2f')} s); contacts (< {touch} m): "
+                 f"{len(m.get('contacts') or [])}")
+    for c in m.get("contacts") or []:
+        lines.append(f"  contact {c['pair'][0]}-{c['pair'][1]} from t = {c['t_s']:.2f} s to "
+                     f"{_fmt(c.get('until_s'), '.2f')} s, {c['min_distance_m']:.3f} m at the closest")
+    lines.append(f"sim {_fmt(m.get('sim_time_s'), '.1f')} s · wall {_fmt(m.get('wall_time_s'), '.1f')} s · "
+                 f"{_fmt(m.get('realtime_factor'), '.1f')}× real time")
     return "\n".join(lines)
 
 

@@ -15,13 +15,14 @@ from guidance.paths import Path as CoursePath
 from guidance.registry import MISSION, build_path
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME
 from quadpath_interfaces.bus import guidance_status_key, open_session
+from quadpath_interfaces.fleet import DEFAULT_SPACING_M, row_bearing, vehicle_file, vehicle_names
 from quadpath_interfaces.frames import flip, flip_yaw
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.signing import load_key_file
 from sitl.sensor_profile import load_sensor_profile
 from sitl.wind import make_wind
 from tools.launch import Stack, StackPorts
-from tools.metrics import flight_metrics
+from tools.metrics import fleet_metrics, flight_metrics
 from tools.mission_file import load_mission, upload_mission
 from tools.recording import API_TLOG
 
@@ -67,6 +68,9 @@ class FlightConfig:
     answer_delay_ms: float = 0.0  # the guidance waits this long (wall) before each answer: a test of lockstep
     signing_key: str | None = None  # a MAVLink 2 signing key file: the autopilot, guidance and mission upload sign
     estimator: str = "truth"  # the autopilot's QP_EST: "truth" (0) or "ekf" (1), logged to estimate.bin
+    vehicles: int = 1  # in one world on one clock, each its own autopilot and guidance (quadpath_interfaces.fleet)
+    vehicle_names: list[str] | None = None  # default: quad alone, quad0..quad{N-1} for several
+    spacing_m: float = DEFAULT_SPACING_M  # between neighbours' origins, in a row to the right of the path start
 
     def course(self) -> CoursePath | None:
         """The course the guidance will fly (None for a mission: it is downloaded in flight)."""
@@ -83,6 +87,14 @@ class FlightConfig:
         x, y, _ = course.point(course.gamma_start)
         north, east, _ = flip(x, y, 0.0)
         return (north, east, 0.0), math.degrees(flip_yaw(course.heading(course.gamma_start)))
+
+    def names(self) -> list[str]:
+        return vehicle_names(self.vehicles, self.vehicle_names)
+
+    def row_bearing_deg(self) -> float:
+        """Several vehicles: their origins line up to the right of the path start's heading, so each
+        flies the whole course moved sideways by its origin (quadpath_interfaces.fleet)."""
+        return math.degrees(row_bearing(math.radians(self.spawn()[1])))
 
 
 def expected_sim_time(cfg: FlightConfig) -> float:
@@ -107,28 +119,33 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
     signing_key = load_key_file(cfg.signing_key)  # so does a missing key
     signing = [] if cfg.signing_key is None else ["--signing-key", str(Path(cfg.signing_key).resolve())]
     (north, east, down), yaw_deg = cfg.spawn()
-    truth, summary, record = run_dir / "truth.bin", run_dir / "sitl.json", run_dir / "guidance.json"
-    ap_summary, estimate = run_dir / "autopilot.json", run_dir / "estimate.bin"
-    for stale in (truth, summary, record, ap_summary, estimate):
+    names = cfg.names()
+    if len(names) > 1 and (mission is not None or mcap is not None or watch_port is not None):
+        raise ValueError("several vehicles fly a path, not a mission, and are not recorded or watched (yet)")
+    summary = run_dir / "sitl.json"
+    truth, record, ap_summary, estimate, gcs_tlog = (
+        [vehicle_file(run_dir / f, n, len(names)) for n in names]
+        for f in ("truth.bin", "guidance.json", "autopilot.json", "estimate.bin", "gcs.tlog"))
+    for stale in (summary, *truth, *record, *ap_summary, *estimate):
         stale.unlink(missing_ok=True)
     mode = [] if cfg.lockstep else ["--realtime", "--speed", str(cfg.speed)]
     expected = expected_sim_time(cfg)
     max_sim = cfg.max_sim_time_s or max(900.0, 3.0 * expected)
     wall_limit = cfg.wall_timeout_s or (max(900.0, 3.0 * expected) if cfg.lockstep else expected / cfg.speed * 2 + 60)
     t0 = time.perf_counter()
-    guidance_rc = None
+    guidance_rcs: list = [None] * len(names)
     casualty_report = None
-    with Stack(run_dir, ports) as stack:
+    with Stack(run_dir, ports, names=names, spacing_m=cfg.spacing_m, row_bearing_deg=cfg.row_bearing_deg()) as stack:
         sitl = stack.start_sitl("--spawn", f"{north},{east},{down}", "--spawn-yaw-deg", str(yaw_deg),
                                 "--airframe", cfg.airframe, "--wind", cfg.wind, "--seed", str(cfg.seed),
                                 "--sensors", cfg.sensors,
-                                "--truth-log", str(truth), "--summary", str(summary),
+                                "--truth-log", str(truth[0] if len(names) == 1 else run_dir / "truth.bin"),
+                                "--summary", str(summary),
                                 "--end-after-disarm", "1.0", "--max-sim-time", str(max_sim),
                                 "--spin-us", str(cfg.spin_us), *mode)
         sitl.run_ends = frozenset({0})  # it ends the run by itself after the disarm or at its time limit
         ap_args = ["--airframe", cfg.airframe, "--param", f"QP_LINK_LAT_MS={cfg.latency_ms}", "--spin-us",
-                   str(cfg.spin_us),
-                   "--tlog", str(run_dir / "gcs.tlog"), "--summary", str(ap_summary)]
+                   str(cfg.spin_us)]
         if cfg.lockstep:
             ap_args += ["--lockstep-wait-client", "60"]
         if not cfg.gcs_streams:
@@ -138,13 +155,16 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
         if mcap is not None:  # the recording's API link: what the guidance asked and was told, frame by frame
             ap_args += ["--tlog-api", str(run_dir / API_TLOG)]
         if cfg.estimator != "truth":
-            ap_args += ["--param", f"QP_EST={ESTIMATORS.index(cfg.estimator)}", "--estimate-log", str(estimate),
-                        *estimator_params(cfg.sensors)]
-        stack.start_autopilot(*ap_args, *signing)
+            ap_args += ["--param", f"QP_EST={ESTIMATORS.index(cfg.estimator)}", *estimator_params(cfg.sensors)]
+        for i in range(len(names)):
+            own = ["--tlog", str(gcs_tlog[i]), "--summary", str(ap_summary[i])]
+            if cfg.estimator != "truth":
+                own += ["--estimate-log", str(estimate[i])]
+            stack.start_autopilot(*ap_args, *own, *signing, index=i)
         if mission is not None:
             upload_mission(mission.items(Home()), stack.ports.gcs_remote, signing_key=signing_key)
         g_args = [*signing, "--follower", cfg.follower, "--path", cfg.path, "--laps", str(cfg.laps), "--airframe",
-                  cfg.airframe, "--record", str(record), "--max-sim-time", str(max_sim),
+                  cfg.airframe, "--max-sim-time", str(max_sim),
                   "--follower-timeout", str(cfg.follower_timeout_s), "--answer-delay-ms", str(cfg.answer_delay_ms)]
         g_args += [] if cfg.lockstep else ["--realtime"]
         if make_wind(cfg.wind).kind == "velocity":
@@ -159,8 +179,9 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
             g_args += ["--set", f"{key}={_text(value)}"]
         for key, value in cfg.path_set.items():
             g_args += ["--path-set", f"{key}={_text(value)}"]
-        guidance = stack.start_guidance(*g_args)
-        guidance.run_ends = frozenset({0, 1})  # its flight is over: flown (0) or failed and told why (1)
+        guidances = [stack.start_guidance(*g_args, "--record", str(record[i]), index=i) for i in range(len(names))]
+        for guidance in guidances:
+            guidance.run_ends = frozenset({0, 1})  # its flight is over: flown (0) or failed and told why (1)
         watchers = ([ProgressWatcher(stack, progress)] if progress else []) + ([monitor(stack)] if monitor else [])
         capture = None
         if mcap is not None:
@@ -172,7 +193,7 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
 
             watchers.append(LiveViewWatcher(watch_port, stack.ports.zenoh_endpoint, stack.vehicle, cfg.course()))
         try:
-            while guidance.running():
+            while any(g.running() for g in guidances):
                 if (dead := stack.casualty()) is not None:
                     casualty_report = stack.stop_after_casualty(dead)
                     break
@@ -182,34 +203,41 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
                 if not sitl.running():
                     # the simulator ends the run 1 s (simulated) after the disarm, which a guidance that
                     # watched a failsafe land may see only just before: give it the time to exit
-                    if guidance.wait(GUIDANCE_GRACE_S) is None:
+                    grace_end = time.perf_counter() + GUIDANCE_GRACE_S
+                    if any(g.wait(max(grace_end - time.perf_counter(), 0.0)) is None for g in guidances):
                         log.error("the simulator ended the run; the guidance did not")
                     break
                 for watcher in watchers:
                     watcher.poll()
-                guidance.wait(0.2)
+                next((g for g in guidances if g.running()), guidances[0]).wait(0.2)
             if casualty_report is None and (dead := stack.casualty()) is not None:  # at the very end
                 casualty_report = stack.stop_after_casualty(dead)
-            guidance_rc = guidance.wait(0.0)
+            guidance_rcs = [g.wait(0.0) for g in guidances]
             sitl.wait(10.0)  # it ends the log 1 s (simulated) after the disarm
         finally:
             for watcher in watchers:
                 watcher.close()
     wall = time.perf_counter() - t0
-    if guidance_rc != 0 and casualty_report is None:
-        log.error("guidance exited with %s:\n%s", guidance_rc, (run_dir / "guidance.log").read_text()[-2000:]
-                  if (run_dir / "guidance.log").exists() else "")
-    if not truth.exists() or not record.exists():
-        metrics = {"follower": cfg.follower, "path": cfg.path, "completed": False, "wall_time_s": wall,
-                   "lockstep": cfg.lockstep, "seed": cfg.seed, "failure": "no truth log or flight record"}
-    else:
-        metrics = flight_metrics(truth, record, summary, wall, cfg.seed,
-                                 extra={"link_latency_ms": cfg.latency_ms, "run_dir": str(run_dir),
-                                        "guidance_exit_code": guidance_rc, "estimator": cfg.estimator},
-                                 estimate_path=estimate if estimate.exists() else None)
-    if casualty_report is not None:  # a process of the stack stopped under the flight: it failed, and says how
-        metrics.update(completed=False, failure=casualty_report.splitlines()[0], casualty_report=casualty_report)
+    per_vehicle = []
+    for i in range(len(names)):
+        guidance_rc, guidance_log = guidance_rcs[i], run_dir / f"{stack.process_name('guidance', i)}.log"
+        if guidance_rc != 0 and casualty_report is None:
+            log.error("guidance exited with %s:\n%s", guidance_rc, guidance_log.read_text()[-2000:]
+                      if guidance_log.exists() else "")
+        if not truth[i].exists() or not record[i].exists():
+            metrics = {"follower": cfg.follower, "path": cfg.path, "completed": False, "wall_time_s": wall,
+                       "lockstep": cfg.lockstep, "seed": cfg.seed, "failure": "no truth log or flight record"}
+        else:
+            metrics = flight_metrics(truth[i], record[i], summary, wall, cfg.seed,
+                                     extra={"link_latency_ms": cfg.latency_ms, "run_dir": str(run_dir),
+                                            "guidance_exit_code": guidance_rc, "estimator": cfg.estimator},
+                                     estimate_path=estimate[i] if estimate[i].exists() else None)
+        if casualty_report is not None:  # a process of the stack stopped under the flight: it failed, and says how
+            metrics.update(completed=False, failure=casualty_report.splitlines()[0], casualty_report=casualty_report)
+        per_vehicle.append(metrics)
+    metrics = per_vehicle[0] if len(names) == 1 else fleet_metrics(per_vehicle, names, truth, cfg.airframe)
     (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    truth = truth[0]
     if mcap is not None and truth.exists():
         from tools.recording.run_folder import record_run
 

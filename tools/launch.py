@@ -14,6 +14,7 @@ stopped, how, the end of its log, what the others said meanwhile and how they st
 from __future__ import annotations
 
 import logging
+import math
 import os
 import signal
 import socket
@@ -21,9 +22,19 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from quadpath_interfaces.fleet import (
+    DEFAULT_SPACING_M,
+    VehiclePorts,
+    origins_ned,
+    system_id,
+    vehicle_home,
+    vehicle_ports,
+)
+from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import LOOPBACK
 
 if TYPE_CHECKING:
@@ -58,9 +69,36 @@ def free_port(kind: int = socket.SOCK_DGRAM) -> int:
     raise RuntimeError("no free port on 127.0.0.1")
 
 
+def free_port_block(count: int) -> int:
+    """The first of ``count`` consecutive ports on 127.0.0.1 free for UDP and TCP right now (a base
+    port of a fleet's link: vehicle i on base + i); ``free_port`` for one."""
+    if count == 1:
+        return free_port()
+    for _ in range(200):
+        base = free_port()
+        block = range(base, base + count)
+        if base + count > 65535 or any(p in _handed_out for p in block[1:]):
+            continue
+        if all(_bindable(p) for p in block[1:]):
+            _handed_out.update(block)
+            return base
+    raise RuntimeError(f"no {count} consecutive free ports on 127.0.0.1")
+
+
+def _bindable(port: int) -> bool:
+    for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM):
+        try:
+            with socket.socket(socket.AF_INET, kind) as s:
+                s.bind((LOOPBACK, port))
+        except OSError:
+            return False
+    return True
+
+
 @dataclass(frozen=True)
 class StackPorts:
-    """All the ports of one stack: PX4 SITL's by default, free ones for tests and `fly`."""
+    """All the ports of one stack: PX4 SITL's by default, free ones for tests and `fly`.  With several
+    vehicles these are vehicle 0's, each link's base: vehicle i's are ``vehicle(i)`` (fleet layout)."""
 
     sim: int = 4560
     gcs_bind: int = 18570
@@ -70,8 +108,16 @@ class StackPorts:
     zenoh: int = 7447
 
     @classmethod
-    def allocate(cls) -> StackPorts:
-        return cls(*(free_port() for _ in range(6)))
+    def allocate(cls, vehicles: int = 1) -> StackPorts:
+        """Free ports; for several vehicles a free block of ports per link base (the GCS remote and
+        zenoh are shared)."""
+        if vehicles == 1:
+            return cls(*(free_port() for _ in range(6)))
+        block = partial(free_port_block, vehicles)
+        return cls(block(), block(), free_port(), block(), block(), free_port())
+
+    def vehicle(self, index: int) -> VehiclePorts:
+        return vehicle_ports(index, self.sim, self.gcs_bind, self.gcs_remote, self.api_bind, self.api_remote)
 
     @property
     def zenoh_endpoint(self) -> str:
@@ -156,17 +202,39 @@ class Process:
 
 
 class Stack:
-    """The programs of one run, started on ``ports`` with their logs in ``run_dir``."""
+    """The programs of one run, started on ``ports`` with their logs in ``run_dir``.
+
+    ``names``: several vehicles in one world (one simulator; an autopilot and a guidance each, started
+    with ``index=i``), their origins a row ``spacing_m`` apart along ``row_bearing_deg``
+    (quadpath_interfaces.fleet).  One vehicle: ``vehicle``, and the processes are named ``sitl``,
+    ``autopilot``, ``guidance``; several: ``autopilot_<name>``, ``guidance_<name>``."""
 
     def __init__(self, run_dir: Path, ports: StackPorts | None = None, vehicle: str = "quad",
-                 log_level: str = "INFO"):
+                 log_level: str = "INFO", names: list[str] | None = None, spacing_m: float = DEFAULT_SPACING_M,
+                 row_bearing_deg: float = 0.0, home: Home | None = None):
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        self.ports = ports or StackPorts.allocate()
-        self.vehicle = vehicle
+        self.names = list(names) if names else [vehicle]
+        self.ports = ports or StackPorts.allocate(len(self.names))
+        self.vehicle = self.names[0]
         self.log_level = log_level
+        self.spacing_m = spacing_m
+        self.row_bearing_deg = row_bearing_deg
+        self.home = home or Home()  # the world's: vehicle i's local origin is moved from it
         self.processes: dict[str, Process] = {}
         self.realtime = False  # the simulator paces itself to the wall clock (start_sitl --realtime)
+
+    @property
+    def count(self) -> int:
+        return len(self.names)
+
+    def process_name(self, program: str, index: int = 0) -> str:
+        """``autopilot`` alone, ``autopilot_quad1`` among several vehicles."""
+        return program if self.count == 1 else f"{program}_{self.names[index]}"
+
+    def origins_ned(self) -> list[tuple]:
+        """Each vehicle's local origin in the world's NED frame."""
+        return origins_ned(self.count, self.spacing_m, math.radians(self.row_bearing_deg))
 
     def __enter__(self) -> Self:
         return self
@@ -192,23 +260,31 @@ class Stack:
     def start_sitl(self, *extra: str) -> Process:
         p = self.ports
         self.realtime = "--realtime" in extra
+        fleet = [] if self.count == 1 else [
+            "--vehicles", str(self.count), "--vehicle-names", ",".join(self.names), "--spacing", str(self.spacing_m),
+            "--row-bearing-deg", str(self.row_bearing_deg), "--home", ",".join(map(str, self.home))]
         return self.start("sitl", "sitl", ["--port", str(p.sim), "--vehicle", self.vehicle,
-                                           "--zenoh-listen", p.zenoh_endpoint, *extra])
+                                           "--zenoh-listen", p.zenoh_endpoint, *fleet, *extra])
 
-    def start_autopilot(self, *extra: str) -> Process:
-        """The autopilot, told how the simulator is paced: in real time a silent simulator is lost
-        (QP_SIM_LOSS_T), in lockstep simulated time just stands still."""
-        p = self.ports
+    def start_autopilot(self, *extra: str, index: int = 0) -> Process:
+        """The autopilot (of vehicle ``index``), told how the simulator is paced: in real time a silent
+        simulator is lost (QP_SIM_LOSS_T), in lockstep simulated time just stands still.  Among
+        several vehicles it gets its ports, MAV_SYS_ID (index + 1) and home (its local origin)."""
+        p = self.ports.vehicle(index)
         pacing = ["--realtime-sim"] if self.realtime else []
-        return self.start("autopilot", "autopilot", [
+        fleet = [] if self.count == 1 else [
+            "--system-id", str(system_id(index)),
+            "--home", ",".join(repr(v) for v in vehicle_home(self.home, self.origins_ned()[index]))]
+        return self.start(self.process_name("autopilot", index), "autopilot", [
             "--sim-port", str(p.sim), "--gcs", f"{p.gcs_bind}:{p.gcs_remote}", "--api", f"{p.api_bind}:{p.api_remote}",
-            "--vehicle", self.vehicle, "--zenoh-connect", p.zenoh_endpoint, *pacing, *extra])
+            "--vehicle", self.names[index], "--zenoh-connect", self.ports.zenoh_endpoint, *fleet, *pacing, *extra])
 
-    def start_guidance(self, *extra: str) -> Process:
-        p = self.ports
-        return self.start("guidance", "guidance", [
-            "--bind-port", str(p.api_remote), "--autopilot-port", str(p.api_bind), "--vehicle", self.vehicle,
-            "--zenoh-connect", p.zenoh_endpoint, *extra])
+    def start_guidance(self, *extra: str, index: int = 0) -> Process:
+        p = self.ports.vehicle(index)
+        fleet = [] if self.count == 1 else ["--system-id", str(system_id(index))]
+        return self.start(self.process_name("guidance", index), "guidance", [
+            "--bind-port", str(p.api_remote), "--autopilot-port", str(p.api_bind), "--vehicle", self.names[index],
+            "--zenoh-connect", self.ports.zenoh_endpoint, *fleet, *extra])
 
     def stop(self, name: str, grace_s: float = 5.0) -> int | None:
         proc = self.processes.get(name)
@@ -216,7 +292,8 @@ class Stack:
 
     def stop_all(self, grace_s: float = 5.0) -> dict[str, int]:
         # guidance first (it talks to the autopilot), the simulator last (it owns the truth log)
-        order = [n for n in ("guidance", "autopilot", "sitl") if n in self.processes]
+        order = [self.process_name(program, i) for program in ("guidance", "autopilot") for i in range(self.count)]
+        order = [n for n in order + ["sitl"] if n in self.processes]
         order += [n for n in self.processes if n not in order]
         return {name: self.processes[name].stop(grace_s) for name in order}
 

@@ -18,11 +18,13 @@ import numpy as np
 
 from guidance.paths import Helix, Path
 from guidance.registry import build_course
+from quadpath_interfaces.airframe import load_airframe
 from quadpath_interfaces.estimate_log import read_estimate_log
 from quadpath_interfaces.flight_record import FlightRecord
 from quadpath_interfaces.frames import flip, flip_yaw, wrap_pi
 from quadpath_interfaces.truth import TruthLog
 from sitl.sensor_profile import DEFAULT_PROFILE, load_sensor_profile
+from sitl.separation import SeparationMonitor
 from tools.indicators import control_effort
 
 #: the survey's Table 6 (steady state, one lap) and Table 7 (100 s of wind)
@@ -227,3 +229,49 @@ def is_paper_helix(record: FlightRecord) -> bool:
     default = Helix().params
     return record.path_spec.name == "helix" and all(
         math.isclose(record.path_spec.params.get(k, math.nan), v) for k, v in default.items() if k != "turns")
+
+
+#: what a fleet's metrics JSON says of the whole flight, beside its ``vehicles`` list (one single-vehicle
+#: record each)
+FLEET_KEYS = ("follower", "path", "sim_time_s", "wall_time_s", "realtime_factor", "lockstep", "seed")
+
+
+def separation(truth_paths, radii_m) -> dict:
+    """The minimum distance between any two vehicles and their contacts (sitl.separation), from their
+    truth logs: each row is one HIL step of the one world clock; a row's world position is the log's
+    ``fleet.origin_ned`` plus its local position."""
+    logs = [TruthLog.read(p) for p in truth_paths]
+    names = [log.header.get("fleet", {}).get("vehicle", str(FilePath(p).stem)) for log, p in zip(logs, truth_paths)]
+    rows = min(len(log) for log in logs)
+    t = logs[0]["t"][:rows]
+    for log, name in zip(logs[1:], names[1:]):
+        if not np.array_equal(log["t"][:rows], t):
+            raise ValueError(f"{name}'s truth log is not on the same clock as {names[0]}'s")
+    world = []
+    for log in logs:
+        origin = log.header.get("fleet", {}).get("origin_ned", (0.0, 0.0, 0.0))
+        world.append((log.columns("north", "east", "down")[:rows] + np.asarray(origin)).tolist())
+    monitor = SeparationMonitor(names, list(radii_m))
+    for k, tk in enumerate(t.tolist()):
+        monitor.observe(tk, [w[k] for w in world])
+    return monitor.summary()
+
+
+def fleet_metrics(per_vehicle: list[dict], names: list[str], truth_paths, airframe: str) -> dict:
+    """The metrics JSON of ``quadpath fly --vehicles N``: the flight's own keys, ``completed`` when
+    every vehicle completed, one single-vehicle record per vehicle under ``vehicles`` (with its
+    ``vehicle`` name), and the separation over the flight: ``min_separation_m`` (when, which pair) and
+    ``contacts`` (each pair whose arm-length spheres touched: from, until, how close)."""
+    first = per_vehicle[0]
+    out = {key: first.get(key) for key in FLEET_KEYS}
+    out["completed"] = all(m.get("completed") for m in per_vehicle)
+    out["vehicle_count"] = len(names)
+    present = [p for p in truth_paths if FilePath(p).exists()]
+    if len(present) == len(names):
+        arm = load_airframe(airframe).arm_length
+        out.update(separation(present, [arm] * len(names)))
+        out["contact_distance_m"] = 2.0 * arm
+    else:
+        out.update(min_separation_m=None, contacts=[], failure="a vehicle has no truth log")
+    out["vehicles"] = [{"vehicle": name, **m} for name, m in zip(names, per_vehicle)]
+    return out
