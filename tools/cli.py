@@ -15,7 +15,7 @@ from guidance.followers import FOLLOWERS, FollowerError
 from guidance.parameters import ParameterError, parse_assignment, read_params_file
 from guidance.registry import MISSION, follower_class
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
-from quadpath_interfaces.fleet import DEFAULT_SPACING_M, check_spacing, vehicle_names
+from quadpath_interfaces.fleet import DEFAULT_SPACING_M, check_spacing, system_id, vehicle_file, vehicle_names
 from quadpath_interfaces.signing import SigningKey, load_key_file, write_key
 from sitl.sensor_profile import load_sensor_profile
 from sitl.wind import WIND_SPELLINGS, check_wind_spec
@@ -593,6 +593,26 @@ def cmd_keygen(args) -> int:
     return 0
 
 
+def port_pair_text(text: str) -> tuple[int, int]:
+    try:
+        bind, remote = (int(v) for v in text.split(":"))
+    except ValueError:
+        raise ValueError(f"--endpoint must be BIND:REMOTE ports, not {text!r}") from None
+    return bind, remote
+
+
+def print_fleet_ports(stack: Stack, extra_ports) -> None:
+    """``up --vehicles N``: each vehicle's system id and ports (quadpath_interfaces.fleet)."""
+    print(f"  {'vehicle':<8} {'sys id':>6} {'sim':>6} {'GCS bind -> remote':>19} {'API bind -> remote':>19}  extra")
+    for i, name in enumerate(stack.names):
+        p = stack.ports.vehicle(i)
+        extra = ", ".join(f"{bind + i} -> {remote}" for bind, remote in extra_ports)
+        print(f"  {name:<8} {system_id(i):>6} {p.sim:>6} {p.gcs_bind:>8} -> {p.gcs_remote:<8} "
+              f"{p.api_bind:>8} -> {p.api_remote:<8}  {extra}")
+    print(f"  one ground station on udp 127.0.0.1:{stack.ports.gcs_remote} sees every vehicle (system ids "
+          f"1..{stack.count})")
+
+
 def cmd_up(args) -> int:
     try:
         gcs_bind, gcs_remote = (int(v) for v in args.gcs.split(":"))
@@ -606,20 +626,33 @@ def cmd_up(args) -> int:
     except ValueError as exc:
         print(f"quadpath up: error: {exc}", file=sys.stderr)
         return 2
+    try:
+        names = check_fleet(args, args.airframe)
+        if len(names) > 1 and (args.record is not None or args.watch is not None):
+            raise ValueError("--record and --watch attach to one vehicle: with --vehicles, run quadpath record|watch "
+                             "--vehicle NAME beside it")
+        extra_ports = [port_pair_text(e) for e in args.endpoint]
+    except ValueError as exc:
+        print(f"quadpath up: error: {exc}", file=sys.stderr)
+        return 2
     ports = StackPorts(args.sim_port, gcs_bind, gcs_remote, api_bind, api_remote, args.zenoh_port)
     mode = [] if args.lockstep else ["--realtime", "--speed", str(args.speed)]
     stopping = []
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
-    with Stack(args.out, ports) as stack:
+    with Stack(args.out, ports, names=names, spacing_m=args.spacing) as stack:
         stack.start_sitl("--spawn", args.spawn, "--wind", args.wind, "--seed", str(args.seed),
                          "--sensors", sensors, "--airframe", args.airframe, *mode)
-        extra = [a for e in args.endpoint for a in ("--endpoint", e)]
+        extra = []
         if args.estimator != "truth":  # before --param: a user's own EKF2_* values win
             extra += ["--param", f"QP_EST={ESTIMATORS.index(args.estimator)}", *estimator_params(sensors)]
         extra += [a for p in args.param for a in ("--param", p)] + ["--battery-charge", str(args.battery_charge)]
         if args.signing_key is not None:
             extra += ["--signing-key", str(args.signing_key.resolve())]
-        stack.start_autopilot("--airframe", args.airframe, "--tlog", str(args.out / "gcs.tlog"), *extra)
+        for i, name in enumerate(names):  # vehicle i: its extra endpoints bound at BIND+i, as its other links
+            endpoints = [a for bind, remote in extra_ports for a in ("--endpoint", f"{bind + i}:{remote}")]
+            stack.start_autopilot("--airframe", args.airframe, "--tlog",
+                                  str(vehicle_file(args.out / "gcs.tlog", name, len(names))), *extra, *endpoints,
+                                  index=i)
         time.sleep(0.5)
         if (dead := stack.casualty()) is not None:
             print("quadpath up: the stack did not start: " + stack.stop_after_casualty(dead, grace_s=0.0),
@@ -628,12 +661,17 @@ def cmd_up(args) -> int:
         print(f"quadpath up: {'lockstep' if args.lockstep else f'real time ×{args.speed:g}'}, sensors {args.sensors}, "
               f"estimator {args.estimator}, "
               f"logs in {args.out}")
-        print(f"  GCS  (QGroundControl, MAVProxy)  udp 127.0.0.1:{gcs_remote}   (autopilot binds {gcs_bind})")
-        print(f"  API  (MAVSDK, pymavlink)          udp 127.0.0.1:{api_remote}   (autopilot binds {api_bind})")
-        for e in args.endpoint:
-            print(f"  extra                             udp {e}")
-        print(f"  zenoh truth + sim control         tcp/127.0.0.1:{args.zenoh_port}  quadpath/quad/...")
-        print(f"  GCS link telemetry log            {args.out / 'gcs.tlog'}  (mavlogdump.py reads it)")
+        if len(names) == 1:
+            print(f"  GCS  (QGroundControl, MAVProxy)  udp 127.0.0.1:{gcs_remote}   (autopilot binds {gcs_bind})")
+            print(f"  API  (MAVSDK, pymavlink)          udp 127.0.0.1:{api_remote}   (autopilot binds {api_bind})")
+            for e in args.endpoint:
+                print(f"  extra                             udp {e}")
+        else:
+            print_fleet_ports(stack, extra_ports)
+        print(f"  zenoh truth + sim control         tcp/127.0.0.1:{args.zenoh_port}  "
+              + ", ".join(f"quadpath/{n}/..." for n in names))
+        print(f"  GCS link telemetry log            {vehicle_file(args.out / 'gcs.tlog', names[-1], len(names))}"
+              f"{' (one per vehicle)' if len(names) > 1 else ''}  (mavlogdump.py reads it)")
         if args.signing_key is not None:
             state = "every link signed" if args.signing_key.exists() else "no key yet: a first SETUP_SIGNING sets it"
             print(f"  MAVLink 2 signing                 {args.signing_key}  ({state})")
