@@ -27,7 +27,7 @@ from tools.flight import FlightConfig
 from tools.launch import StackPorts
 from tools.metrics import separation
 
-ARM = load_airframe("quadsim-plus").arm_length  # 0.22225 m: two touch below 0.4445 m
+ARM = load_airframe().arm_length  # Table 5: 0.2223 m, two touch below 0.4446 m
 
 
 @pytest.mark.parametrize("i, expected", [
@@ -82,7 +82,7 @@ def test_spawns_never_overlap():
     touch = 2.0 * ARM
     check_spacing(DEFAULT_SPACING_M, touch)
     check_spacing(touch + 0.5, touch)  # just the clearance
-    with pytest.raises(ValueError, match="at least 0.9445 m"):
+    with pytest.raises(ValueError, match="at least 0.9446 m"):
         check_spacing(0.9, touch)
     # fly: every vehicle spawns at the same local point below the path start, its origin moved; the row runs
     # to the right of the start's heading.  The helix starts at (3, 0) heading west (NED yaw -90°): the row
@@ -114,7 +114,7 @@ def test_files_get_the_vehicles_name_only_in_a_fleet(tmp_path):
 
 def test_separation_on_hand_made_tracks():
     """b comes along x to within 0.1 m of a and leaves again, c stays 10 m off: d_ab(t) = |2 - t| + 0.1,
-    so the minimum is 0.1 m at t = 2; they touch (d < 2 x 0.22225 = 0.4445 m) while |2 - t| < 0.3445:
+    so the minimum is 0.1 m at t = 2; they touch (d < 2 x 0.2223 = 0.4446 m) while |2 - t| < 0.3446:
     the samples 1.75, 2.0 and 2.25, over at 2.5."""
     monitor = SeparationMonitor(["a", "b", "c"], [ARM] * 3)
     for k in range(17):

@@ -26,6 +26,7 @@ from quadpath_interfaces.fleet import origins_ned
 from quadpath_interfaces.px4 import FlightMode
 from quadpath_interfaces.truth import TruthLog
 from tests.mavlink_gcs import Gcs
+from tools.cli import main as quadpath
 from tools.flight import FlightConfig, fly
 from tools.launch import Stack
 
@@ -127,3 +128,13 @@ def test_killing_one_guidance_fails_safe_that_vehicle_only(run_dir):
         assert stack.processes["guidance_quad0"].running() and stack.processes["guidance_quad2"].running()
     quad1 = TruthLog.read(run_dir / "truth_quad1.bin")
     assert -quad1["down"].min() > 1.5 and quad1["armed"][-1] == 0.0 and quad1["on_ground"][-1] == 1.0
+
+
+def test_fleet_misuse_is_refused_before_anything_starts(capsys):
+    assert quadpath(["fly", "--vehicles", "2", "--spacing", "0.5"]) == 2
+    assert "at least 0.9446 m" in capsys.readouterr().err  # two arm lengths of the Table 5 vehicle (0.2223 m) + 0.5 m
+    assert quadpath(["fly", "--vehicles", "2", "--vehicle-names", "a,a"]) == 2
+    assert "must differ" in capsys.readouterr().err
+    assert quadpath(["fly", "--vehicles", "2", "--record"]) == 2
+    assert quadpath(["up", "--vehicles", "0"]) == 2
+    assert "1..254" in capsys.readouterr().err

@@ -183,6 +183,10 @@ def build_parser() -> Parser:
                         "the truth log complete")
     b.add_argument("--sim-minutes", type=float, default=60.0, metavar="N",
                    help="simulated minutes of the soak (default 60)")
+    b.add_argument("--vehicles", type=int, nargs="+", metavar="N",
+                   help="instead: the chain's real-time factor with N vehicles in one world, each N (e.g. 1 2 4)")
+    b.add_argument("--fleet-laps", type=float, default=0.5, metavar="LAPS",
+                   help="with --vehicles: laps of the helix each flight flies (default 0.5)")
 
     r = sub.add_parser("response", help="how much of a position error in the estimate reaches the vehicle: the closed "
                                         "loop's frequency response, follower by follower (in one process)")
@@ -244,6 +248,13 @@ def main(argv=None) -> int:
                 from tools.soak import run_soak
 
                 return run_soak(args)
+            if args.vehicles:
+                from tools.fleet_bench import run_fleet_bench
+
+                if min(args.vehicles) < 1:
+                    print("quadpath bench: error: --vehicles counts must be at least 1", file=sys.stderr)
+                    return 2
+                return run_fleet_bench(args)
             from tools.bench import run_bench
 
             try:
