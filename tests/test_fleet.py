@@ -151,3 +151,14 @@ def test_the_metrics_separation_places_each_truth_log_at_its_origin(tmp_path):
     assert s["min_separation_m"] == pytest.approx(0.3)
     assert s["contacts"] == [{"pair": ["quad0", "quad1"], "t_s": 0.0, "until_s": None,
                               "min_distance_m": pytest.approx(0.3)}]
+
+
+def test_vehicle_0_draws_the_runs_sensor_noise_and_the_others_their_own():
+    import numpy as np
+
+    from sitl.sensors import STREAM_DOMAIN, STREAMS, stream_rng
+
+    alone = np.random.default_rng(np.random.SeedSequence(7, spawn_key=(STREAM_DOMAIN, STREAMS.index("gyroscope"))))
+    draws = [stream_rng(7, "gyroscope", i).standard_normal(4) for i in range(3)]
+    assert np.array_equal(draws[0], alone.standard_normal(4))  # what a single vehicle always drew
+    assert not np.array_equal(draws[1], draws[0]) and not np.array_equal(draws[2], draws[1])
