@@ -192,9 +192,10 @@ class HilServer:
             costs.mark("sensors")
             frames = [link.frame(m) for m in msgs]
             costs.mark("encode")
-            link.send_frames(frames)
-            costs.mark("send")
             sent.append((obs, frames))
+        for v, (_, frames) in zip(self.vehicles, sent):  # all at once: the autopilots start together
+            v.link.send_frames(frames)
+        costs.mark("send")
         asked = time.perf_counter()
         for v in self.vehicles:
             v.recorder.publish_pending(v.sim.t)  # while the autopilots compute
