@@ -15,6 +15,7 @@ from guidance.followers import FOLLOWERS, FollowerError
 from guidance.parameters import ParameterError, parse_assignment, read_params_file
 from guidance.registry import MISSION, follower_class
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
+from quadpath_interfaces.fleet import DEFAULT_SPACING_M, check_spacing, system_id, vehicle_file, vehicle_names
 from quadpath_interfaces.signing import SigningKey, load_key_file, write_key
 from sitl.sensor_profile import load_sensor_profile
 from sitl.wind import WIND_SPELLINGS, check_wind_spec
@@ -57,6 +58,24 @@ def key_value(text: str) -> tuple[str, str]:
         return parse_assignment(text)
     except ParameterError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_fleet_arguments(parser, how: str) -> None:
+    """``--vehicles N``, ``--vehicle-names``, ``--spacing`` (quadpath_interfaces.fleet)."""
+    parser.add_argument("--vehicles", type=int, default=1, metavar="N",
+                        help=f"vehicles in one world on one simulated clock (default 1): {how}")
+    parser.add_argument("--vehicle-names", type=lambda t: t.split(","), metavar="A,B,...",
+                        help="their zenoh names (default quad alone, quad0..quad{N-1} for several)")
+    parser.add_argument("--spacing", type=float, default=DEFAULT_SPACING_M, metavar="M",
+                        help=f"m between neighbours' origins (default {DEFAULT_SPACING_M:g}, PX4's Gazebo row)")
+
+
+def check_fleet(args, airframe: str) -> list[str]:
+    """The vehicles' names, after checking the fleet's arguments (ValueError: one line)."""
+    names = vehicle_names(args.vehicles, args.vehicle_names)
+    if len(names) > 1:
+        check_spacing(args.spacing, 2.0 * load_airframe(airframe).arm_length)
+    return names
 
 
 def build_parser() -> Parser:
@@ -104,6 +123,7 @@ def build_parser() -> Parser:
                    help=f"record the flight in MCAP for Foxglove (alone: {FLIGHT_MCAP} in the run folder)")
     f.add_argument("--watch", type=int, nargs="?", const=LIVE_VIEW_PORT, metavar="PORT",
                    help=f"serve a Foxglove live view on ws://127.0.0.1:PORT (default {LIVE_VIEW_PORT})")
+    add_fleet_arguments(f, "each flies the path from its own origin, a row to the right of the path start")
 
     u = sub.add_parser("up", help="start sitl + autopilot (real time) for QGroundControl, MAVProxy, MAVSDK")
     u.add_argument("--lockstep", action="store_true", help="lockstep instead of real time")
@@ -131,6 +151,7 @@ def build_parser() -> Parser:
     u.add_argument("--record", type=Path, metavar="FILE.mcap", help="record truth and statuses in MCAP until stopped")
     u.add_argument("--watch", type=int, nargs="?", const=LIVE_VIEW_PORT, metavar="PORT",
                    help=f"serve a Foxglove live view on ws://127.0.0.1:PORT (default {LIVE_VIEW_PORT})")
+    add_fleet_arguments(u, "their origins a row to the north; vehicle i on the ports + i, MAV_SYS_ID i+1")
 
     r = sub.add_parser("record", help="attach to a running stack over zenoh and record it in MCAP (Foxglove)")
     r.add_argument("file", type=Path, metavar="FILE.mcap")
@@ -162,6 +183,10 @@ def build_parser() -> Parser:
                         "the truth log complete")
     b.add_argument("--sim-minutes", type=float, default=60.0, metavar="N",
                    help="simulated minutes of the soak (default 60)")
+    b.add_argument("--vehicles", type=int, nargs="+", metavar="N",
+                   help="instead: the chain's real-time factor with N vehicles in one world, each N (e.g. 1 2 4)")
+    b.add_argument("--fleet-laps", type=float, default=0.5, metavar="LAPS",
+                   help="with --vehicles: laps of the helix each flight flies (default 0.5)")
 
     r = sub.add_parser("response", help="how much of a position error in the estimate reaches the vehicle: the closed "
                                         "loop's frequency response, follower by follower (in one process)")
@@ -223,6 +248,13 @@ def main(argv=None) -> int:
                 from tools.soak import run_soak
 
                 return run_soak(args)
+            if args.vehicles:
+                from tools.fleet_bench import run_fleet_bench
+
+                if min(args.vehicles) < 1:
+                    print("quadpath bench: error: --vehicles counts must be at least 1", file=sys.stderr)
+                    return 2
+                return run_fleet_bench(args)
             from tools.bench import run_bench
 
             try:
@@ -270,10 +302,13 @@ def cmd_fly(args) -> int:
                        mission=str(args.mission) if args.mission else None, follower_timeout_s=args.follower_timeout,
                        signing_key=str(args.signing_key) if args.signing_key else None,
                        battery_charge=args.battery_charge, sensors=sensor_profile_argument(args.sensors),
-                       estimator=args.estimator)
+                       estimator=args.estimator, vehicles=args.vehicles, vehicle_names=args.vehicle_names,
+                       spacing_m=args.spacing)
     try:
         check_flight(cfg, explicit_laps=args.laps)
         load_key_file(cfg.signing_key)
+        if len(check_fleet(args, cfg.airframe)) > 1 and (cfg.mission or args.record or args.watch is not None):
+            raise ValueError("--vehicles: a mission, --record and --watch are for one vehicle")
     except (ValueError, FollowerError) as exc:  # unknown names, parameters, refusals: before anything starts
         return misuse(str(exc))
     if cfg.laps <= 0 or cfg.speed <= 0 or cfg.follower_timeout_s <= 0:
@@ -303,7 +338,7 @@ def cmd_fly(args) -> int:
         bar.close()
     if metrics.get("casualty_report"):
         print(f"quadpath fly: {metrics['casualty_report']}", file=sys.stderr)
-    print(format_metrics(metrics))
+    print(format_metrics(metrics) if "vehicles" not in metrics else format_fleet_metrics(metrics))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(metrics, indent=2))
@@ -372,6 +407,32 @@ def format_metrics(m: dict) -> str:
                      f"{_fmt(paper['mean_speed_mps'], '9.3f')}")
     lines.append(f"compute {_fmt(m.get('compute_us_mean'), '.1f')} µs/call · sim {_fmt(m.get('sim_time_s'), '.1f')} s"
                  f" · wall {_fmt(m.get('wall_time_s'), '.1f')} s · {_fmt(m.get('realtime_factor'), '.1f')}× real time")
+    return "\n".join(lines)
+
+
+def format_fleet_metrics(m: dict) -> str:
+    """``fly --vehicles N``: one row per vehicle (its last lap, as a single flight's contract keys),
+    then the minimum separation and any contact."""
+    lines = [f"{m.get('follower')} on the {m.get('path')}, {m.get('vehicle_count')} vehicles: "
+             f"{'all completed' if m.get('completed') else 'NOT all completed'}"]
+    lines.append(f"{'vehicle':>8} {'done':>4} {'time s':>8} {'mean d m':>9} {'max d m':>8} {'|yaw| °':>8} "
+                 f"{'speed m/s':>9} {'effort %/s':>10}")
+    for v in m.get("vehicles", []):
+        lines.append(f"{v.get('vehicle'):>8} {'yes' if v.get('completed') else 'no':>4} "
+                     f"{_fmt(v.get('lap_time_s'), '8.2f')} {_fmt(v.get('mean_distance_m'), '9.4f')} "
+                     f"{_fmt(v.get('max_distance_m'), '8.4f')} {_fmt(v.get('mean_abs_yaw_error_deg'), '8.2f')} "
+                     f"{_fmt(v.get('mean_speed_mps'), '9.3f')} {_fmt(v.get('control_effort'), '10.2f')}"
+                     + (f"  ({v['failure']})" if v.get("failure") else ""))
+    pair = m.get("min_separation_pair") or ["-", "-"]
+    touch = _fmt(m.get("contact_distance_m"), ".3f")
+    lines.append(f"minimum separation {_fmt(m.get('min_separation_m'), '.3f')} m ({pair[0]}-{pair[1]} at "
+                 f"t = {_fmt(m.get('min_separation_t_s'), '.2f')} s); contacts (< {touch} m): "
+                 f"{len(m.get('contacts') or [])}")
+    for c in m.get("contacts") or []:
+        lines.append(f"  contact {c['pair'][0]}-{c['pair'][1]} from t = {c['t_s']:.2f} s to "
+                     f"{_fmt(c.get('until_s'), '.2f')} s, {c['min_distance_m']:.3f} m at the closest")
+    lines.append(f"sim {_fmt(m.get('sim_time_s'), '.1f')} s · wall {_fmt(m.get('wall_time_s'), '.1f')} s · "
+                 f"{_fmt(m.get('realtime_factor'), '.1f')}× real time")
     return "\n".join(lines)
 
 
@@ -543,6 +604,26 @@ def cmd_keygen(args) -> int:
     return 0
 
 
+def port_pair_text(text: str) -> tuple[int, int]:
+    try:
+        bind, remote = (int(v) for v in text.split(":"))
+    except ValueError:
+        raise ValueError(f"--endpoint must be BIND:REMOTE ports, not {text!r}") from None
+    return bind, remote
+
+
+def print_fleet_ports(stack: Stack, extra_ports) -> None:
+    """``up --vehicles N``: each vehicle's system id and ports (quadpath_interfaces.fleet)."""
+    print(f"  {'vehicle':<8} {'sys id':>6} {'sim':>6} {'GCS bind -> remote':>19} {'API bind -> remote':>19}  extra")
+    for i, name in enumerate(stack.names):
+        p = stack.ports.vehicle(i)
+        extra = ", ".join(f"{bind + i} -> {remote}" for bind, remote in extra_ports)
+        print(f"  {name:<8} {system_id(i):>6} {p.sim:>6} {p.gcs_bind:>8} -> {p.gcs_remote:<8} "
+              f"{p.api_bind:>8} -> {p.api_remote:<8}  {extra}")
+    print(f"  one ground station on udp 127.0.0.1:{stack.ports.gcs_remote} sees every vehicle (system ids "
+          f"1..{stack.count})")
+
+
 def cmd_up(args) -> int:
     try:
         gcs_bind, gcs_remote = (int(v) for v in args.gcs.split(":"))
@@ -556,20 +637,33 @@ def cmd_up(args) -> int:
     except ValueError as exc:
         print(f"quadpath up: error: {exc}", file=sys.stderr)
         return 2
+    try:
+        names = check_fleet(args, args.airframe)
+        if len(names) > 1 and (args.record is not None or args.watch is not None):
+            raise ValueError("--record and --watch attach to one vehicle: with --vehicles, run quadpath record|watch "
+                             "--vehicle NAME beside it")
+        extra_ports = [port_pair_text(e) for e in args.endpoint]
+    except ValueError as exc:
+        print(f"quadpath up: error: {exc}", file=sys.stderr)
+        return 2
     ports = StackPorts(args.sim_port, gcs_bind, gcs_remote, api_bind, api_remote, args.zenoh_port)
     mode = [] if args.lockstep else ["--realtime", "--speed", str(args.speed)]
     stopping = []
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
-    with Stack(args.out, ports) as stack:
+    with Stack(args.out, ports, names=names, spacing_m=args.spacing) as stack:
         stack.start_sitl("--spawn", args.spawn, "--wind", args.wind, "--seed", str(args.seed),
                          "--sensors", sensors, "--airframe", args.airframe, *mode)
-        extra = [a for e in args.endpoint for a in ("--endpoint", e)]
+        extra = []
         if args.estimator != "truth":  # before --param: a user's own EKF2_* values win
             extra += ["--param", f"QP_EST={ESTIMATORS.index(args.estimator)}", *estimator_params(sensors)]
         extra += [a for p in args.param for a in ("--param", p)] + ["--battery-charge", str(args.battery_charge)]
         if args.signing_key is not None:
             extra += ["--signing-key", str(args.signing_key.resolve())]
-        stack.start_autopilot("--airframe", args.airframe, "--tlog", str(args.out / "gcs.tlog"), *extra)
+        for i, name in enumerate(names):  # vehicle i: its extra endpoints bound at BIND+i, as its other links
+            endpoints = [a for bind, remote in extra_ports for a in ("--endpoint", f"{bind + i}:{remote}")]
+            stack.start_autopilot("--airframe", args.airframe, "--tlog",
+                                  str(vehicle_file(args.out / "gcs.tlog", name, len(names))), *extra, *endpoints,
+                                  index=i)
         time.sleep(0.5)
         if (dead := stack.casualty()) is not None:
             print("quadpath up: the stack did not start: " + stack.stop_after_casualty(dead, grace_s=0.0),
@@ -578,12 +672,17 @@ def cmd_up(args) -> int:
         print(f"quadpath up: {'lockstep' if args.lockstep else f'real time ×{args.speed:g}'}, sensors {args.sensors}, "
               f"estimator {args.estimator}, "
               f"logs in {args.out}")
-        print(f"  GCS  (QGroundControl, MAVProxy)  udp 127.0.0.1:{gcs_remote}   (autopilot binds {gcs_bind})")
-        print(f"  API  (MAVSDK, pymavlink)          udp 127.0.0.1:{api_remote}   (autopilot binds {api_bind})")
-        for e in args.endpoint:
-            print(f"  extra                             udp {e}")
-        print(f"  zenoh truth + sim control         tcp/127.0.0.1:{args.zenoh_port}  quadpath/quad/...")
-        print(f"  GCS link telemetry log            {args.out / 'gcs.tlog'}  (mavlogdump.py reads it)")
+        if len(names) == 1:
+            print(f"  GCS  (QGroundControl, MAVProxy)  udp 127.0.0.1:{gcs_remote}   (autopilot binds {gcs_bind})")
+            print(f"  API  (MAVSDK, pymavlink)          udp 127.0.0.1:{api_remote}   (autopilot binds {api_bind})")
+            for e in args.endpoint:
+                print(f"  extra                             udp {e}")
+        else:
+            print_fleet_ports(stack, extra_ports)
+        print(f"  zenoh truth + sim control         tcp/127.0.0.1:{args.zenoh_port}  "
+              + ", ".join(f"quadpath/{n}/..." for n in names))
+        print(f"  GCS link telemetry log            {vehicle_file(args.out / 'gcs.tlog', names[-1], len(names))}"
+              f"{' (one per vehicle)' if len(names) > 1 else ''}  (mavlogdump.py reads it)")
         if args.signing_key is not None:
             state = "every link signed" if args.signing_key.exists() else "no key yet: a first SETUP_SIGNING sets it"
             print(f"  MAVLink 2 signing                 {args.signing_key}  ({state})")
