@@ -100,14 +100,14 @@ def test_lost_and_doubled_samples_and_answers_fly_the_same_flight(tmp_path, monk
     proxies: list[LossyProxy] = []
 
     class StackBehindALossyLink(Stack):
-        def start_guidance(self, *extra: str):
-            proxy = LossyProxy(self.ports.api_bind)
-            proxy.start()
-            proxies.append(proxy)
-            p = self.ports
-            return self.start("guidance", "guidance", [
-                "--bind-port", str(p.api_remote), "--autopilot-port", str(proxy.port), "--vehicle", self.vehicle,
-                "--zenoh-connect", p.zenoh_endpoint, *extra])
+        def start(self, name: str, module: str, args: list[str]):
+            if module == "guidance":  # it sends to the proxy, which forwards to the autopilot's API port
+                at = args.index("--autopilot-port") + 1
+                proxy = LossyProxy(int(args[at]))
+                proxy.start()
+                proxies.append(proxy)
+                args = [*args[:at], str(proxy.port), *args[at + 1:]]
+            return super().start(name, module, args)
 
     monkeypatch.setattr(flight, "Stack", StackBehindALossyLink)
     lossy_dir = tmp_path / "lossy"
