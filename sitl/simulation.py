@@ -75,7 +75,9 @@ class Simulation:
             raise ValueError("the HIL period must be a whole number of physics steps")
         self.hil_step = 0
         self.armed = False
-        self._wind_t0 = 0.0  # wind time is measured from the last reset
+        #: wind time is measured from the last reset, in whole µs: a float difference of two absolute
+        #: times would round either side of a gust's 10 s boundary depending on when the reset was
+        self._wind_t0_us = 0
         self.air_drag = AirDrag(airframe)
         self._wind_step: int | None = None  # the HIL step _wind_now was computed for
         self._wind_now_value: tuple = ((0.0, 0.0, 0.0), None)
@@ -100,7 +102,7 @@ class Simulation:
 
     def set_wind(self, wind) -> None:
         self.wind = wind
-        self._wind_t0 = self.t
+        self._wind_t0_us = self.t_us
         self._wind_step = None
 
     def wind_now(self) -> tuple[tuple[float, float, float], tuple[float, float, float] | None]:
@@ -108,7 +110,7 @@ class Simulation:
         wind), held over the HIL step starting now; computed once per step (the truth row and the
         physics share it, and a turbulence model advances once)."""
         if self._wind_step != self.hil_step:
-            t = self.t - self._wind_t0
+            t = (self.t_us - self._wind_t0_us) * 1e-6
             if self.wind.kind == "force":
                 self._wind_now_value = (self.wind.force(t), None)
             else:

@@ -22,7 +22,7 @@ ALLOWED = {
     SHARED: {SHARED},
     LAUNCHER: {LAUNCHER, SHARED, *PROGRAMS},
 }
-STARTS_PROCESSES = ("tools.flight", "tools.launch", "tools.experiments", "tools.pool", "tools.campaign",
+STARTS_PROCESSES = ("tools.flight", "tools.launch", "tools.experiments", "tools.runner", "tools.campaign",
                     "tools.bench", "tools.soak", "subprocess", "quadpath_stack")
 
 
@@ -76,7 +76,7 @@ def test_the_guard_catches_a_program_importing_another(tmp_path):
 
 
 #: words whose presence in a test (or what it uses) means processes start; "['fly'" is the CLI's fly, unparsed
-STARTER_WORDS = ("fly(", "Stack(", "run_campaigns(", "run_leaderboard(", "StackPool(", "CampaignStack(",
+STARTER_WORDS = ("fly(", "Stack(", "run_campaigns(", "run_leaderboard(", "Runner(", "CampaignStack(", "run_sweep(",
                  "realtime_stack(", "quadpath_stack", "subprocess", "Popen(", "stack_with", "['fly'",
                  "soak_flight(")
 

@@ -26,7 +26,7 @@ from tools.indicators import (
     transient_indicators,
 )
 from tools.metrics import PAPER_TABLE6
-from tools.pool import Job, StackPool
+from tools.runner import Job, WarmStack
 
 
 # --- eqs. (47)-(50) on synthetic series ----------------------------------------------------------
@@ -178,18 +178,23 @@ def test_a_short_transient_x_campaign(tmp_path):
 
 
 @pytest.mark.integration
-def test_the_pool_survives_a_refused_run_and_stops_every_process(tmp_path):
+def test_a_warm_stack_survives_a_refused_run_and_stops_every_process(tmp_path):
     bad = Job("t", "nlgl", "L < 0", None, hover_spec("bad", "nlgl", PATH_START, 90.0, 2.0,
                                                         {"lookahead_m": -1.0}), tmp_path / "bad")
     good = Job("t", "nlgl", "path start", None, hover_spec("good", "nlgl", PATH_START, 90.0, 2.0),
                tmp_path / "good")
-    with StackPool(tmp_path / "stacks", jobs=1) as pool:
-        outcomes = pool.run([bad, good])
-        stacks = pool.slots[0].started
+    warm = WarmStack(tmp_path / "stacks", "test-warm")
+    try:
+        outcomes = [warm.fly(bad), warm.fly(good)]
+        stacks = warm.started
         assert len(stacks) == 2  # the refused run's stack was replaced
         assert all(p.running() for p in stacks[1].stack.processes.values())
+        assert stacks[1].vehicle == "test-warm-2"  # each stack its own zenoh name
+    finally:
+        warm.close()
     assert [o.ok for o in outcomes] == [False, True]
     assert "refused" in outcomes[0].failure
     assert outcomes[1].track is not None and len(outcomes[1].track) > 400  # 2 s at 250 Hz
+    assert outcomes[1].track.t[0] >= 0.0 and outcomes[1].track.t[-1] <= 2.0 + 0.1  # measured on the run's clock
     processes = [p for s in stacks for p in s.stack.processes.values()]
     assert len(processes) == 6 and not any(p.running() for p in processes)  # 2 stacks x 3 programs

@@ -35,7 +35,7 @@ from sitl.wind import make_wind
 from tools.flight import FlightConfig, fly
 
 if TYPE_CHECKING:
-    from tools.pool import RunOutcome
+    from tools.runner import RunOutcome
 
 COMPUTE_ROUNDS = 5  # interleaved timing rounds of every follower and the dynamics; the best one counts
 PHYSICS_BENCH_STEPS = 5000  # dynamics steps timed per round

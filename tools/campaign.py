@@ -5,17 +5,24 @@ For each run, with simulated time paused: reset the vehicle through ``quadpath/<
 on ``quadpath/<vehicle>/guidance/run``, then ``resume`` for exactly the run's length.  The guidance
 re-initialises the autopilot through MAVLink at the run's first tick (disarm, arm: integrators reset;
 OFFBOARD).  Runs are as deterministic as separate flights, without starting any process again.
+
+Simulated time runs on from run to run on a stack, so each run is read back on its own clock
+(``on_run_clock``: t = 0 at its reset, in whole µs): the same run gives the same numbers to the last
+bit whichever stack flies it and whatever flew there before.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from guidance.paths import Helix
 from guidance.registry import build_course
@@ -62,6 +69,29 @@ class RunSpec:
     path: dict = field(default_factory=helix_description)
 
 
+def _us(t: float) -> int:
+    """Simulated time (s, from whole µs: HIL time_usec) back to its µs."""
+    return round(t * 1e6)
+
+
+def on_run_clock(truth: TruthLog, record: FlightRecord) -> tuple[TruthLog, FlightRecord]:
+    """The run's truth log and record with every time from the run's reset (``start_time_s``)."""
+    start_us = _us(truth.header.get("start_time_s", 0.0))
+    data = truth.data.copy()
+    t_col = truth.header["columns"].index("t")
+    data[:, t_col] = (np.rint(data[:, t_col] * 1e6) - start_us) * 1e-6
+    header = {**truth.header, "start_time_s": 0.0, "stack_start_time_s": truth.header.get("start_time_s", 0.0)}
+    rebase = lambda t: (_us(t) - start_us) * 1e-6
+    record = replace(record, events={k: rebase(v) for k, v in record.events.items()},
+                     lap_times=[rebase(v) for v in record.lap_times])
+    return TruthLog(header, data), record
+
+
+def truth_digest(truth: TruthLog) -> str:
+    """SHA-256 of a run's truth rows (on its own clock): equal digests, bit-identical flights."""
+    return hashlib.sha256(np.ascontiguousarray(truth.data, dtype="<f8").tobytes()).hexdigest()
+
+
 @dataclass
 class RunResult:
     spec: RunSpec
@@ -84,12 +114,14 @@ class CampaignStack:
     """A stack kept up for a whole campaign.  Use as a context manager."""
 
     def __init__(self, root: Path, airframe: str = DEFAULT_AIRFRAME, latency_ms: float = 0.0,
-                 log_level: str = "WARNING", sensors: str = "ideal"):
+                 log_level: str = "WARNING", sensors: str = "ideal", vehicle: str = "quad"):
+        """``vehicle`` names the stack on zenoh (``quadpath/<vehicle>/...``): campaign workers give each
+        stack its own, so stacks never answer one another's queries even on one zenoh bus."""
         self.root = Path(root)
         self.airframe = airframe
         self.sensors = sensors  # the sensor profile of every run (sitl --sensors)
         self.latency_ms = latency_ms
-        self.stack = Stack(self.root / "stack", log_level=log_level)
+        self.stack = Stack(self.root / "stack", vehicle=vehicle, log_level=log_level)
         self.session = None
         self.vehicle = self.stack.vehicle
 
@@ -179,8 +211,7 @@ class CampaignStack:
                 raise TimeoutError(f"run {spec.name}: no flight record")
             time.sleep(0.02)
         self._sim("reset", {"position_ned": [0.0, 0.0, 0.0], "log": ""})  # close this run's truth log
-        record = FlightRecord.read(record_path)
-        truth = TruthLog.read(truth_path)
+        truth, record = on_run_clock(TruthLog.read(truth_path), FlightRecord.read(record_path))
         track = None
         if record.follow_started is not None:
             t0 = record.follow_started

@@ -201,6 +201,17 @@ def build_parser() -> Parser:
     e.add_argument("--sensors", default="ideal", metavar="PROFILE",
                    help=SENSORS_HELP + " for every run (default ideal, the paper's; realistic sets its own)")
     e.add_argument("--record", action="store_true", help="an MCAP file (flight.mcap) in every run's folder")
+    e.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="fly on this Dask cluster instead of --jobs local workers (README: Large campaigns)")
+
+    c = sub.add_parser("campaign", help="a sweep from a campaign file (followers x paths x winds x seeds x grids), "
+                                        "on Dask workers, resumable (README: Large campaigns)")
+    c.add_argument("file", type=Path, metavar="FILE.toml")
+    c.add_argument("--out", type=Path, help="results folder (default runs/campaign-<name>)")
+    c.add_argument("--jobs", type=int, default=2, help="local worker processes, one stack each (default 2)")
+    c.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask cluster instead of --jobs")
+    c.add_argument("--keep-truth", action="store_true", help="keep every run's truth log")
+    c.add_argument("--list", action="store_true", help="list the runs and their keys; fly nothing")
     return ap
 
 
@@ -234,6 +245,10 @@ def main(argv=None) -> int:
             return run_bench(args)
         if args.command == "experiment":
             return cmd_experiment(args)
+        if args.command == "campaign":
+            from tools.sweep_run import command as cmd_campaign
+
+            return cmd_campaign(args)
         if args.command == "plot":
             return cmd_plot(args)
         if args.command == "response":
@@ -395,7 +410,8 @@ def cmd_experiment(args) -> int:
         return cmd_realistic(args)
     names = list(CAMPAIGN_ORDER) if args.campaign == "all" else [args.campaign]
     summary = run_campaigns(names, args.out, args.followers or list(FOLLOWERS), args.jobs,
-                            getattr(args, "log_level", "WARNING"), sensors=sensors)
+                            getattr(args, "log_level", "WARNING"), sensors=sensors,
+                            scheduler=getattr(args, "scheduler", None))
     if getattr(args, "record", False):
         record_runs(Path(args.out))
     if not getattr(args, "keep_truth", False):
@@ -428,7 +444,7 @@ def cmd_leaderboard(args, sensors: str = "ideal") -> int:
     try:
         campaign = LeaderboardCampaign(tuple(args.paths or PATHS), tuple(args.seeds or WIND_SEEDS), args.wind)
         results = run_leaderboard(args.out, args.followers, args.jobs, getattr(args, "log_level", "WARNING"),
-                                  campaign, sensors=sensors)
+                                  campaign, sensors=sensors, scheduler=getattr(args, "scheduler", None))
     except ValueError as exc:  # an unknown follower or path: nothing flown
         print(f"quadpath experiment leaderboard: error: {exc}", file=sys.stderr)
         return 2

@@ -38,6 +38,16 @@ SINGLE_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS
 #: the simulator's AUTOPILOT_LOSS_S (1.5 s), plus a margin, so their own reactions are in their logs
 REACTION_GRACE_S = 2.5
 CASUALTY_LOG_LINES = 10  # lines of the stopped process's log in the report
+#: set by ``bind_programs_to_this_process``: every program started from here on dies with this process
+_bound_to: int | None = None
+
+
+def bind_programs_to_this_process() -> None:
+    """From now on every program a ``Stack`` of this process starts dies with it, even killed
+    (``tools.lifeline``): a campaign worker calls it, so a dead worker leaves no orphan stack.  The
+    programs must then be started from a thread that lives as long as the process."""
+    global _bound_to
+    _bound_to = os.getpid()
 
 
 def free_port(kind: int = socket.SOCK_DGRAM) -> int:
@@ -176,6 +186,10 @@ class Stack:
 
     def start(self, name: str, module: str, args: list[str]) -> Process:
         cmd = [sys.executable, "-m", module, *args, "--log-level", self.log_level]
+        if _bound_to == os.getpid():  # (a forked child of a bound process is not bound)
+            from tools.lifeline import command
+
+            cmd = command(_bound_to, cmd)
         log_path = self.run_dir / f"{name}.log"
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         for var in SINGLE_THREAD_ENV:  # each program is one thread: a BLAS thread pool only fights the others

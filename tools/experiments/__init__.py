@@ -6,8 +6,9 @@ One module per campaign, each behind the ``Campaign`` template of ``base``:
   ``wind`` (§5.4, Table 7, Fig. 14), and ``evidence``, the runs behind the report's explanations of
   where we differ from the paper.
 
-Runs are spread over ``--jobs`` stacks (``tools.pool.StackPool``), each driven by one thread; every
-run is lockstep, so which stack flies a run changes nothing in its result.  Layout of ``--out DIR``::
+Runs are spread over ``--jobs`` Dask workers (``tools.runner.Runner``: a local cluster on 127.0.0.1,
+or ``--scheduler`` an existing one), each keeping a stack warm; every run is lockstep and measured on
+its own clock, so which worker flies a run changes nothing in its result.  Layout of ``--out DIR``::
 
     DIR/results.json, DIR/report.md         every campaign found in DIR, tables beside the paper's
     DIR/<campaign>/results.json             that campaign's runs, metrics, indicators and tables
@@ -29,7 +30,7 @@ from tools.experiments.evidence import EvidenceCampaign
 from tools.experiments.steady import SteadyCampaign
 from tools.experiments.transient import TransientXCampaign, TransientYawCampaign
 from tools.experiments.wind import WindCampaign
-from tools.pool import StackPool
+from tools.runner import Runner
 
 log = logging.getLogger(__name__)
 
@@ -63,12 +64,13 @@ def plan(names: list[str], out: Path, followers: list[str], campaigns: dict[str,
 
 def run_campaigns(names: list[str], out: Path, followers: list[str], jobs: int, log_level: str = "WARNING",
                   campaigns: dict[str, Campaign] | None = None, d_ss: dict[str, float] | None = None,
-                  sensors: str = "ideal") -> dict:
+                  sensors: str = "ideal", scheduler: str | None = None) -> dict:
     """Fly ``names`` into ``out``; write DIR/results.json and DIR/report.md; return the results.
 
     ``campaigns`` replaces some of the paper's campaign definitions (e.g. a shorter sweep); ``d_ss``
     gives eq. (47)'s steady-state distances instead of flying the steady campaign; ``sensors`` is the
-    sensor profile every run flies on (the paper's: ideal)."""
+    sensor profile every run flies on (the paper's: ideal); ``scheduler`` (tcp://HOST:PORT) flies them on
+    that Dask cluster instead of ``jobs`` local workers."""
     from tools.report import write_report
 
     campaigns = {**CAMPAIGNS, **(campaigns or {})}
@@ -80,17 +82,18 @@ def run_campaigns(names: list[str], out: Path, followers: list[str], jobs: int, 
     out.mkdir(parents=True, exist_ok=True)
     names, reused = plan(names, out, followers, campaigns, d_ss is not None)
     t0 = time.perf_counter()
-    with StackPool(out / "stacks", jobs, log_level, sensors) as pool:
+    with Runner(out / "stacks", jobs, log_level, sensors, scheduler) as pool:
         ctx = Context(out, list(followers), pool, dict(reused), d_ss)
         for name in names:
             ctx.results[name] = campaigns[name].run(ctx)
+        workers = pool.workers
     wall = time.perf_counter() - t0
     everything = {}
     for name in CAMPAIGN_ORDER:  # whatever DIR holds, this invocation's results taking precedence
         found = ctx.results.get(name) or load_results(out / name / "results.json")
         if found:
             everything[name] = found
-    summary = {"campaigns": everything, "flown": names, "reused": sorted(reused), "jobs": jobs,
+    summary = {"campaigns": everything, "flown": names, "reused": sorted(reused), "jobs": workers,
                "wall_time_s": wall, "followers": list(followers)}
     (out / "results.json").write_text(json.dumps(summary, indent=2, default=json_default))
     write_report(out, summary)

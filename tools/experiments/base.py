@@ -19,8 +19,8 @@ import numpy as np
 from guidance.paths import Helix
 from quadpath_interfaces.frames import flip, flip_yaw
 from tools.campaign import RunSpec, helix_description
-from tools.pool import Job, RunOutcome, StackPool
 from tools.progress import Progress, count_line
+from tools.runner import Job, Runner, RunOutcome
 
 # --- the paper's experiments (§5) ---------------------------------------------------------------
 HELIX = Helix()  # eq. (44): A = 3 m, 1 m of climb per radian, starting at 3 m
@@ -87,7 +87,7 @@ def json_default(value):
 class Context:
     out: Path
     followers: list[str]
-    pool: StackPool
+    pool: Runner  # the Dask runner the runs go to
     results: dict = field(default_factory=dict)  # campaign name -> its results (this run or DIR's)
     d_ss: dict[str, float] | None = None  # given instead of the steady campaign's (tests, what-ifs)
     t_start: float = field(default_factory=time.perf_counter)
@@ -126,7 +126,7 @@ class Campaign:
         out.mkdir(parents=True, exist_ok=True)
         jobs = self.jobs(ctx, out)
         t0 = time.perf_counter()
-        print(f"{self.name}: {len(jobs)} runs on {min(len(ctx.pool.slots), len(jobs))} stack(s)", file=sys.stderr,
+        print(f"{self.name}: {len(jobs)} runs on {min(ctx.pool.workers, len(jobs))} worker(s)", file=sys.stderr,
               flush=True)
 
         bar = Progress()  # on a terminal: runs done and the time left under the runs' lines
@@ -147,7 +147,7 @@ class Campaign:
                 write_series_csv(o, csv)
             runs.append(run_summary(o, csv, ctx.out))
         results = {"campaign": self.name, "title": self.title, "followers": ctx.followers, "runs": runs,
-                   "jobs": len(ctx.pool.slots)}
+                   "jobs": ctx.pool.workers}
         results.update(self.analyse(ctx, out, outcomes, runs))
         results["wall_time_s"] = time.perf_counter() - t0
         results["failed_runs"] = [r["name"] for r in runs if not r["ok"]]

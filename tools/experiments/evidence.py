@@ -19,7 +19,7 @@ from tools.experiments.steady import (
     steady_row,
 )
 from tools.metrics import PAPER_TABLE6
-from tools.pool import Job, RunOutcome
+from tools.runner import Job, RunOutcome
 
 DRAG_N_PER_MPS = 0.07  # item 14: "of the order of 0.07 N per m/s", on each body axis
 LOOKAHEAD_SWEEP_M = (0.5, 0.7, 0.85, 1.0)  # L (NLGL) and δ (CC) besides Table 4's 0.59

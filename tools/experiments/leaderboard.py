@@ -33,7 +33,7 @@ from quadpath_interfaces.airframe import load_airframe
 from quadpath_interfaces.frames import flip, flip_yaw
 from tools.campaign import RunSpec
 from tools.experiments.base import Campaign, Context, failed_figure
-from tools.pool import Job, RunOutcome, StackPool
+from tools.runner import Job, Runner, RunOutcome
 
 PATHS = ("helix", "line", "circle", "lemniscate", "waypoints")  # every built-in path with defaults
 WIND_SEEDS = (1, 2)  # the paper's wind model (§5.4), one history per seed, the same for every follower
@@ -194,7 +194,8 @@ def draw(out: Path, outcomes: list[RunOutcome], ranking: list[dict], paths: tupl
 
 
 def run_leaderboard(out: Path, followers: list[str] | None = None, jobs: int = 2, log_level: str = "WARNING",
-                    campaign: LeaderboardCampaign | None = None, sensors: str = "ideal") -> dict:
+                    campaign: LeaderboardCampaign | None = None, sensors: str = "ideal",
+                    scheduler: str | None = None) -> dict:
     """Fly the leaderboard into ``out/leaderboard``; return its results."""
     followers = list(followers or entries(FOLLOWER_GROUP))
     for f in followers:
@@ -205,7 +206,7 @@ def run_leaderboard(out: Path, followers: list[str] | None = None, jobs: int = 2
     t0 = time.perf_counter()
     print(f"leaderboard: {len(followers)} followers × {len(campaign.paths)} paths × "
           f"{len(campaign.conditions)} conditions", file=sys.stderr, flush=True)
-    with StackPool(out / "stacks", jobs, log_level, sensors) as pool:
+    with Runner(out / "stacks", jobs, log_level, sensors, scheduler) as pool:
         results = campaign.run(Context(out, followers, pool))
     results["total_wall_time_s"] = time.perf_counter() - t0  # with the stacks' start and stop
     from tools.report.leaderboard import write_leaderboard_report

@@ -17,7 +17,7 @@ from tools.experiments.base import (
     hover_spec,
 )
 from tools.metrics import PAPER_TABLE6, Track
-from tools.pool import Job, RunOutcome
+from tools.runner import Job, RunOutcome
 
 STEADY_LAPS = 2  # Table 6 is "one lap in steady state": fly two, measure the second
 STEADY_DURATION_S = 90.0  # two laps take 75-82 s; the rest is margin for a slow follower

@@ -32,7 +32,7 @@ from tools.indicators import (
     transient_indicators,
 )
 from tools.metrics import PAPER_TABLE6
-from tools.pool import Job, RunOutcome
+from tools.runner import Job, RunOutcome
 
 TRANSIENT_X0_STEP_M = 0.5  # x = 0.5 k ...
 TRANSIENT_X0_COUNT = 12  # ... k = 1..12

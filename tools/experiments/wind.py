@@ -20,7 +20,7 @@ from tools.experiments.base import (
     hover_spec,
 )
 from tools.metrics import PAPER_TABLE7, Track
-from tools.pool import Job, RunOutcome
+from tools.runner import Job, RunOutcome
 
 WIND_DURATION_S = 100.0  # §5.4
 WIND_SEED = 1  # one wind history, the same for every follower
