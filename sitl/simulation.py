@@ -98,6 +98,9 @@ class Simulation:
             raise ValueError("an airborne start needs an altitude above the ground (down < 0)")
         rpm = None if initial.rpm is None else [initial.rpm] * 4
         self.quad.place(x=x, y=y, z=z if initial.airborne else 0.0, psi=psi, rpm=rpm)
+        # as a simulator just started: no wind force until the first step applies the wind (the last
+        # run's force would otherwise reach the first sensor sample of this one)
+        self.quad.wind_force = (0.0, 0.0, 0.0)
         self._wind_step = None
 
     def set_wind(self, wind) -> None:

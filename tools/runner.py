@@ -7,7 +7,7 @@ sensor profile, and stopped when the worker closes.  Every run is lockstep and r
 so which worker flies a run changes nothing in its result, to the last bit.
 
 * ``Runner(root, jobs)``: a ``LocalCluster`` of ``jobs`` single-threaded worker processes, every
-  listener on 127.0.0.1 (scheduler, nannies, workers; no dashboard).
+  listener on 127.0.0.1 (scheduler, its HTTP server on a free port, nannies, workers; no worker dashboards).
 * ``Runner(root, scheduler="tcp://HOST:PORT")``: an existing cluster (``dask scheduler`` and
   ``dask worker … --nthreads 1`` on each machine, README "Large campaigns").
 
@@ -22,7 +22,9 @@ from __future__ import annotations
 import logging
 import os
 import re
+import signal
 import socket
+import threading
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -122,8 +124,10 @@ class WarmStack:
             self._thread.shutdown(wait=True)
 
     def pids(self) -> list[int]:
-        """The PIDs of the programs of the stack up now."""
-        return [] if self.stack is None else [p.pid for p in self.stack.stack.processes.values()]
+        """The PIDs of the running programs of the latest stack (up, or coming up)."""
+        if not self.started:
+            return []
+        return [p.pid for p in list(self.started[-1].stack.processes.values()) if p.running()]
 
     # on the stack's thread
     def _ensure(self, airframe: str, sensors: str) -> CampaignStack:
@@ -185,6 +189,10 @@ class StackPlugin(WorkerPlugin):
 
     def setup(self, worker) -> None:
         bind_programs_to_this_process()
+        if getattr(worker, "nanny", None) and threading.current_thread() is threading.main_thread():
+            # a terminal's Ctrl-C reaches the whole process group: the client (or the nanny) closes this
+            # worker in order, stacks first, instead of each worker dying of it mid-run
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
         vehicle = vehicle_name(socket.gethostname(), os.getpid())
         self.stack = WarmStack(self.root / vehicle, vehicle, self.log_level)
 
@@ -194,10 +202,10 @@ class StackPlugin(WorkerPlugin):
             stack.close()
 
 
-def _worker_stack() -> WarmStack:
+def _worker_stack(worker=None) -> WarmStack:
     from distributed import get_worker
 
-    plugin = get_worker().plugins.get(PLUGIN_NAME)
+    plugin = (worker or get_worker()).plugins.get(PLUGIN_NAME)
     if plugin is None or plugin.stack is None:
         raise RuntimeError("this Dask worker has no quadpath stack plugin (Runner registers it)")
     return plugin.stack
@@ -210,9 +218,10 @@ def fly_on_worker(job: Job, reduce: Callable[[RunOutcome], Any] | None = None):
     return outcome if reduce is None else reduce(outcome)
 
 
-def worker_stack_pids() -> list[int]:
-    """(run on a worker) the PIDs of its stack's programs, for tests and the curious."""
-    return _worker_stack().pids()
+def worker_stack_pids(dask_worker=None) -> list[int]:
+    """The PIDs of a worker's stack programs, for tests and the curious: ``client.run(worker_stack_pids)``
+    (which passes ``dask_worker``)."""
+    return _worker_stack(dask_worker).pids()
 
 
 # --- the client's side --------------------------------------------------------------------------
@@ -242,9 +251,11 @@ class Runner:
         logging.getLogger("distributed").setLevel(self.log_level.upper())
         try:
             if self.scheduler is None:
-                # every listener on loopback: the scheduler, each nanny and worker; no dashboards
+                # every listener on loopback: the scheduler, each nanny and worker.  The scheduler's HTTP
+                # server (health, metrics; the dashboard's pages only with bokeh) on a free loopback port:
+                # with None it still takes the fixed :8787
                 self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
-                                            host=LOOPBACK, dashboard_address=None,
+                                            host=LOOPBACK, dashboard_address=f"{LOOPBACK}:0",
                                             worker_dashboard_address=None, memory_limit=0,
                                             silence_logs=logging.ERROR)
                 self.client = Client(self.cluster, timeout=CLUSTER_START_TIMEOUT_S)
@@ -259,11 +270,10 @@ class Runner:
     def __exit__(self, *exc) -> None:
         if self.client is not None:
             client, self.client = self.client, None
-            try:
-                if self.cluster is None:  # someone else's cluster: our stacks go, its workers stay
-                    client.unregister_worker_plugin(PLUGIN_NAME)
-            except Exception:  # closing must go on whatever the cluster says
-                log.exception("removing the stack plugin")
+            try:  # every worker stops its stack now (a closing nanny gives its worker only a few seconds)
+                client.unregister_worker_plugin(PLUGIN_NAME)
+            except Exception:  # closing must go on whatever the cluster says; a worker killed still takes its stack
+                log.warning("removing the stack plugin", exc_info=True)
             client.close()
         if self.cluster is not None:
             cluster, self.cluster = self.cluster, None

@@ -130,11 +130,16 @@ class Sweep:
     def runs(self) -> list[SweepRun]:
         """Every run of the grid, in the file's order (followers outermost), refusals included."""
         out = []
+        # the registry's and the files' answers once each (an entry-point scan costs ~0.1 s)
+        self._classes = {f: follower_class(f) for f in self.followers}
+        self._airframes = {a: load_airframe(a) for a in self.airframes}
+        self._identities = {**{a: identity(a, airframe_path) for a in self.airframes},
+                            **{s: identity(s, sensor_profile_file) for s in self.sensors}}
         for follower in self.followers:
             for params in grid(self.params.get(follower, {})):
                 for path in self.paths:
                     for path_params in grid(self.path_params.get(path, {})):
-                        course = build_path(path, path_params).for_laps(self.laps)
+                        course = self._course(path, path_params)
                         for airframe, sensors, wind, offset in itertools.product(
                                 self.airframes, self.sensors, self.winds, self.start_offsets_m):
                             seeded = (wind, sensors) != DETERMINISTIC
@@ -143,10 +148,17 @@ class Sweep:
                                                      sensors, wind, offset, seed))
         return out
 
+    def _course(self, path: str, params: dict):
+        known = self.__dict__.setdefault("_courses", {})
+        key = (path, json.dumps(params, sort_keys=True))
+        if key not in known:
+            known[key] = build_path(path, params).for_laps(self.laps)
+        return known[key]
+
     def _run(self, follower, params, path, path_params, course, airframe, sensors, wind, offset, seed) -> SweepRun:
         refusal = None
         try:  # the follower's own refusal of this path (or of these parameters on it)
-            follower_class(follower)(course, dict(params), load_airframe(airframe))
+            self._classes[follower](course, dict(params), self._airframes[airframe])
         except (FollowerError, ParameterError, ValueError) as why:
             refusal = str(why)
         g0 = course.gamma_start
@@ -159,8 +171,8 @@ class Sweep:
         wind_spec = {"model": wind, "seed": seed}
         config = {"format": KEY_FORMAT, "follower": follower, "params": dict(params), "path": description,
                   "position_ned": list(position), "yaw_deg": yaw, "duration_s": duration, "wind": wind_spec,
-                  "rate_hz": self.rate_hz, "airframe": identity(airframe, airframe_path),
-                  "sensors": identity(sensors, sensor_profile_file)}
+                  "rate_hz": self.rate_hz, "airframe": self._identities[airframe],
+                  "sensors": self._identities[sensors]}
         key = run_key(config)
         tag = "-".join(slug(x) for x in (follower, path, wind) if x) + f"-s{seed}-{key[:KEY_CHARS]}"
         spec = None if refusal else RunSpec(name=tag, follower=follower, position_ned=position, yaw_deg=yaw,
@@ -287,9 +299,10 @@ def parse_sweep(data: dict, source: Path) -> Sweep:
     params = _grids(data.get("params", {}), followers, "params", "followers", fail)
     path_params = _grids(data.get("path_params", {}), paths, "path_params", "paths", fail)
     for f, table in params.items():
+        cls = follower_class(f)
         for values in grid(table):
             try:
-                follower_class(f).resolve_params(values)
+                cls.resolve_params(values)
             except (ParameterError, FollowerError) as exc:
                 fail(f"[params.{f}]: {exc}")
     for p in paths:

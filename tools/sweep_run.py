@@ -21,6 +21,7 @@ import csv
 import json
 import logging
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -209,6 +210,7 @@ def command(args) -> int:
         print(f"{len(runs)} runs")
         return 0
     out = args.out or Path("runs") / f"campaign-{sweep.name}"
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # as Ctrl-C: the workers stop their stacks in order
     summary = run_sweep(sweep, out, args.jobs, args.scheduler, getattr(args, "log_level", "WARNING"),
                         args.keep_truth)
     bad = [r["name"] for r in summary["rows"] if r["status"] in ("failed", "error")]
