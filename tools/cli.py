@@ -162,6 +162,9 @@ def build_parser() -> Parser:
                         "the truth log complete")
     b.add_argument("--sim-minutes", type=float, default=60.0, metavar="N",
                    help="simulated minutes of the soak (default 60)")
+    b.add_argument("--campaign", type=Path, metavar="FILE.toml",
+                   help="instead: a campaign file's flights per hour on 1 and 2 local Dask workers, side by side")
+    b.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="with --campaign (default 1 2)")
 
     r = sub.add_parser("response", help="how much of a position error in the estimate reaches the vehicle: the closed "
                                         "loop's frequency response, follower by follower (in one process)")
@@ -234,6 +237,10 @@ def main(argv=None) -> int:
                 from tools.soak import run_soak
 
                 return run_soak(args)
+            if args.campaign is not None:
+                from tools.campaign_bench import run_campaign_bench
+
+                return run_campaign_bench(args)
             from tools.bench import run_bench
 
             try:

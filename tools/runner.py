@@ -118,10 +118,14 @@ class WarmStack:
         return self._thread.submit(self._fly, job).result()
 
     def close(self) -> None:
+        """Stop the stack now, from the calling thread, even mid-run: that run fails at once (its
+        programs are gone) instead of Ctrl-C waiting for it to end."""
+        stack, self.stack = self.stack, None
         try:
-            self._thread.submit(self._close).result()
+            if stack is not None:
+                stack.__exit__(None, None, None)
         finally:
-            self._thread.shutdown(wait=True)
+            self._thread.shutdown(wait=True, cancel_futures=True)
 
     def pids(self) -> list[int]:
         """The PIDs of the running programs of the latest stack (up, or coming up)."""
