@@ -54,7 +54,7 @@ def test_aggregate_and_ranking_move_with_the_conditions():
 
 
 def test_the_campaign_writes_its_results_csv_figure_and_report(tmp_path):
-    results = run_realistic(tmp_path, ["nlgl", "backstepping"], (1, 2), jobs=2, flight=made_up_flight)
+    results = run_realistic(tmp_path, ["nlgl", "backstepping"], (1, 2), jobs=2, flight=made_up_flight, in_process=True)
     out = tmp_path / "realistic"
     saved = json.loads((out / "results.json").read_text())
     assert saved["rankings"][IDEAL.name] == ["backstepping", "nlgl"]

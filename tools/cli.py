@@ -479,7 +479,8 @@ def cmd_realistic(args) -> int:
     except (ValueError, FollowerError) as exc:
         print(f"quadpath experiment realistic: error: {exc}", file=sys.stderr)
         return 2
-    results = run_realistic(args.out, followers, tuple(args.seeds or SEEDS), args.jobs, laps=args.laps or LAPS)
+    results = run_realistic(args.out, followers, tuple(args.seeds or SEEDS), args.jobs, laps=args.laps or LAPS,
+                            scheduler=getattr(args, "scheduler", None))
     if getattr(args, "record", False):
         record_runs(Path(args.out))
     if not getattr(args, "keep_truth", False):

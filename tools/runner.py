@@ -127,6 +127,11 @@ class WarmStack:
         finally:
             self._thread.shutdown(wait=True, cancel_futures=True)
 
+    def call(self, fn: Callable, *args):
+        """``fn(*args)`` on the stack's thread: a whole flight (``tools.flight.fly``) whose programs
+        then die with this process too."""
+        return self._thread.submit(fn, *args).result()
+
     def pids(self) -> list[int]:
         """The PIDs of the running programs of the latest stack (up, or coming up)."""
         if not self.started:
@@ -222,6 +227,12 @@ def fly_on_worker(job: Job, reduce: Callable[[RunOutcome], Any] | None = None):
     return outcome if reduce is None else reduce(outcome)
 
 
+def call_on_worker(fn: Callable, *args):
+    """The task of a campaign whose runs are whole flights (``experiment realistic``): ``fn(*args)``
+    on the worker's stack thread."""
+    return _worker_stack().call(fn, *args)
+
+
 def worker_stack_pids(dask_worker=None) -> list[int]:
     """The PIDs of a worker's stack programs, for tests and the curious: ``client.run(worker_stack_pids)``
     (which passes ``dask_worker``)."""
@@ -315,6 +326,24 @@ class Runner:
                 yield i, result
         finally:
             for future in futures:  # interrupted: the runs not yet flown are withdrawn
+                future.cancel()
+
+    def calls(self, fn: Callable, arguments: list[tuple]) -> Iterator[tuple[int, Any, Exception | None]]:
+        """(index, ``fn(*arguments[index])``, None) as each call finishes on a worker, or (index, None,
+        the exception) for one that raised or was lost."""
+        from distributed import as_completed
+
+        futures = {self.client.submit(call_on_worker, fn, *args, pure=False): i for i, args in enumerate(arguments)}
+        try:
+            for future in as_completed(futures):
+                i = futures.pop(future)
+                try:
+                    yield i, future.result(), None
+                except Exception as exc:  # noqa: BLE001 -- the caller makes it a failed row
+                    yield i, None, exc
+                future.release()
+        finally:
+            for future in futures:
                 future.cancel()
 
     def run(self, jobs: list[Job], finished=None) -> list[RunOutcome]:

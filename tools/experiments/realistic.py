@@ -5,8 +5,9 @@ onboard EKF — calm and in Dryden turbulence over several seeds, beside the pap
 
 Every run is a whole ``quadpath fly`` (take-off from the ground, the laps, landing): the EKF has to
 converge on the ground before the autopilot arms, as on a real vehicle, so a run cannot start from a
-simulator reset in hover as the paper's campaigns do.  Runs are spread over ``--jobs`` stacks of
-their own; each is lockstep, so the numbers do not depend on how many run side by side.
+simulator reset in hover as the paper's campaigns do.  Runs are Dask tasks on ``--jobs`` workers
+(``tools.runner``), each flight on a stack of its own; each is lockstep, so the numbers do not depend
+on how many run side by side.
 
 The metrics are ``quadpath fly``'s, of the last lap (the steady state, as Table 6), plus the
 estimation error (estimate vs truth) where the EKF flies.  Layout of ``--out DIR``::
@@ -34,6 +35,7 @@ from tools.experiments.leaderboard import write_runs_csv
 from tools.flight import FlightConfig, fly
 from tools.formatting import distance
 from tools.progress import Progress, count_line
+from tools.runner import Runner
 
 log = logging.getLogger(__name__)
 
@@ -151,10 +153,27 @@ def rank_changes(table: dict, baseline: str) -> list[dict]:
     return out
 
 
+def flights(runs: list[Run], flight, jobs: int, out: Path, scheduler: str | None, in_process: bool):
+    """(run, metrics, exception or None) as each flight ends: on the Dask runner's workers (each flight
+    starts its own stack there), or in threads of this process (``in_process``: a test's stand-in)."""
+    if in_process:
+        with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+            futures = {pool.submit(flight, r.config, r.run_dir): r for r in runs}
+            for future in as_completed(futures):
+                exc = future.exception()
+                yield futures[future], None if exc else future.result(), exc
+        return
+    with Runner(out / "stacks", jobs, scheduler=scheduler) as runner:
+        for i, metrics, exc in runner.calls(flight, [(r.config, r.run_dir) for r in runs]):
+            yield runs[i], metrics, exc
+
+
 def run_realistic(out: Path, followers: list[str], seeds: tuple[int, ...] = SEEDS, jobs: int = 2,
-                  conditions=CONDITIONS, laps: float = LAPS, flight=fly) -> dict:
+                  conditions=CONDITIONS, laps: float = LAPS, flight=fly, scheduler: str | None = None,
+                  in_process: bool = False) -> dict:
     """Fly every run into ``out/realistic``; write its results, runs.csv, figures and report.
-    ``flight(config, run_dir) -> metrics`` is ``tools.flight.fly`` (a test may give another)."""
+    ``flight(config, run_dir) -> metrics`` is ``tools.flight.fly``, on ``jobs`` Dask workers (or the
+    cluster at ``scheduler``); a test may give another, and fly it ``in_process``."""
     out = Path(out) / NAME
     out.mkdir(parents=True, exist_ok=True)
     runs = plan(list(followers), tuple(seeds), out, conditions, laps)
@@ -163,14 +182,10 @@ def run_realistic(out: Path, followers: list[str], seeds: tuple[int, ...] = SEED
           f"{', '.join(c.name for c in conditions)} (seeds {', '.join(map(str, seeds))})", file=sys.stderr, flush=True)
     rows: dict[str, dict] = {}
     bar = Progress()  # on a terminal: flights done and the time left under the flights' lines
-    with bar, ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-        futures = {pool.submit(flight, r.config, r.run_dir): r for r in runs}
-        for done, future in enumerate(as_completed(futures), 1):
-            run = futures[future]
-            try:
-                metrics = future.result()
-            except Exception as exc:  # noqa: BLE001 - one broken flight is a failed row, not a lost campaign
-                log.exception("run %s", run.name)
+    with bar:
+        for done, (run, metrics, exc) in enumerate(flights(runs, flight, jobs, out, scheduler, in_process), 1):
+            if exc is not None:  # one broken flight is a failed row, not a lost campaign
+                log.error("run %s: %s", run.name, exc)
                 metrics = {"completed": False, "failure": f"{type(exc).__name__}: {exc}"}
             rows[run.name] = row = row_of(run, metrics)
             elapsed = time.perf_counter() - t0
