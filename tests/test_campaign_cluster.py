@@ -91,12 +91,12 @@ def stop(proc: subprocess.Popen) -> None:
             proc.wait(10.0)
 
 
-def busy_worker(client) -> tuple[str, list[int], list[str]]:
+def busy_worker(client, plugin: str) -> tuple[str, list[int], list[str]]:
     """A worker holding a run with its stack's programs running, and its task keys (bounded wait)."""
     deadline = time.monotonic() + BOUNDED_WAIT_S
     while time.monotonic() < deadline:
         for worker, keys in client.processing().items():
-            if keys and (pids := client.run(worker_stack_pids, workers=[worker])[worker]):
+            if keys and (pids := client.run(worker_stack_pids, plugin, workers=[worker])[worker]):
                 return worker, pids, list(keys)
         time.sleep(0.1)
     raise AssertionError("no worker was flying a run: nothing left to lose")
@@ -163,7 +163,7 @@ def test_a_cli_cluster_loses_no_run_when_a_worker_is_killed_mid_campaign(tmp_pat
             for i, measured in runner.stream(jobs, reduce=measure):
                 rows[runs[i].key] = {**runs[i].columns(), **measured}
                 if killed is None:  # the first run is in: kill a worker that holds another, mid-flight
-                    victim, stack, keys = busy_worker(client)
+                    victim, stack, keys = busy_worker(client, runner.plugin_name)
                     pid = client.run(os.getpid, workers=[victim])[victim]
                     worker_pids.add(pid)
                     programs.update(stack)
@@ -172,7 +172,7 @@ def test_a_cli_cluster_loses_no_run_when_a_worker_is_killed_mid_campaign(tmp_pat
                     lost = [runs[int(str(k).split("-")[-2])].key for k in keys]  # fly-<name>-<index>-<nonce>
             # the dead worker's stack went with it (tools.lifeline): no orphan flies on
             assert killed and killed[1] and wait_gone(killed[1]) == []
-            for pids in client.run(worker_stack_pids).values():
+            for pids in client.run(worker_stack_pids, runner.plugin_name).values():
                 programs.update(pids)
             worker_pids.update(client.run(os.getpid).values())
         assert len(rows) == 4 and all(r["status"] == "ok" for r in rows.values()), rows

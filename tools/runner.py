@@ -184,14 +184,13 @@ class WarmStack:
 
 
 class StackPlugin(WorkerPlugin):
-    """The Dask worker plugin that gives each worker its ``WarmStack`` (``worker.plugins[PLUGIN_NAME]``).
+    """The Dask worker plugin that gives each worker its ``WarmStack`` (``worker.plugins[name]``).
 
     ``setup`` binds the programs to the worker process (a killed worker takes its stack along) and
     names the stack after the worker; ``teardown`` (the worker closing) stops it."""
 
-    name = PLUGIN_NAME
-
-    def __init__(self, root: Path, log_level: str = "WARNING"):
+    def __init__(self, root: Path, log_level: str = "WARNING", name: str = PLUGIN_NAME):
+        self.name = name  # one per client: two campaigns on one cluster keep their own stacks
         self.root = Path(root)
         self.log_level = log_level
         self.stack: WarmStack | None = None
@@ -211,32 +210,32 @@ class StackPlugin(WorkerPlugin):
             stack.close()
 
 
-def _worker_stack(worker=None) -> WarmStack:
+def _worker_stack(plugin_name: str, worker=None) -> WarmStack:
     from distributed import get_worker
 
-    plugin = (worker or get_worker()).plugins.get(PLUGIN_NAME)
+    plugin = (worker or get_worker()).plugins.get(plugin_name)
     if plugin is None or plugin.stack is None:
         raise RuntimeError("this Dask worker has no quadpath stack plugin (Runner registers it)")
     return plugin.stack
 
 
-def fly_on_worker(job: Job, reduce: Callable[[RunOutcome], Any] | None = None):
+def fly_on_worker(plugin_name: str, job: Job, reduce: Callable[[RunOutcome], Any] | None = None):
     """The task: fly ``job`` on this worker's warm stack; ``reduce(outcome)``, if given, runs here too
     and its (smaller) result is what goes back to the client."""
-    outcome = _worker_stack().fly(job)
+    outcome = _worker_stack(plugin_name).fly(job)
     return outcome if reduce is None else reduce(outcome)
 
 
-def call_on_worker(fn: Callable, *args):
+def call_on_worker(plugin_name: str, fn: Callable, *args):
     """The task of a campaign whose runs are whole flights (``experiment realistic``): ``fn(*args)``
     on the worker's stack thread."""
-    return _worker_stack().call(fn, *args)
+    return _worker_stack(plugin_name).call(fn, *args)
 
 
-def worker_stack_pids(dask_worker=None) -> list[int]:
-    """The PIDs of a worker's stack programs, for tests and the curious: ``client.run(worker_stack_pids)``
-    (which passes ``dask_worker``)."""
-    return _worker_stack(dask_worker).pids()
+def worker_stack_pids(plugin_name: str, dask_worker=None) -> list[int]:
+    """The PIDs of a worker's stack programs, for tests and the curious:
+    ``client.run(worker_stack_pids, runner.plugin_name)`` (which passes ``dask_worker``)."""
+    return _worker_stack(plugin_name, dask_worker).pids()
 
 
 # --- the client's side --------------------------------------------------------------------------
@@ -258,6 +257,7 @@ class Runner:
         self.scheduler = scheduler
         self.cluster = None
         self.client = None
+        self.plugin_name = f"{PLUGIN_NAME}-{os.urandom(4).hex()}"
 
     def __enter__(self) -> Self:
         from distributed import Client, LocalCluster
@@ -276,7 +276,8 @@ class Runner:
                 self.client = Client(self.cluster, timeout=CLUSTER_START_TIMEOUT_S)
             else:
                 self.client = Client(self.scheduler, timeout=CLUSTER_START_TIMEOUT_S)
-            self.client.register_plugin(StackPlugin(self.root, self.log_level), name=PLUGIN_NAME)
+            self.client.register_plugin(StackPlugin(self.root, self.log_level, self.plugin_name),
+                                        name=self.plugin_name)
         except BaseException:
             self.__exit__(None, None, None)
             raise
@@ -286,7 +287,7 @@ class Runner:
         if self.client is not None:
             client, self.client = self.client, None
             try:  # every worker stops its stack now (a closing nanny gives its worker only a few seconds)
-                client.unregister_worker_plugin(PLUGIN_NAME)
+                client.unregister_worker_plugin(self.plugin_name)
             except Exception:  # closing must go on whatever the cluster says; a worker killed still takes its stack
                 log.warning("removing the stack plugin", exc_info=True)
             client.close()
@@ -311,8 +312,8 @@ class Runner:
         futures = {}
         for i in order:
             job = jobs[i] if jobs[i].sensors is not None else replace(jobs[i], sensors=self.sensors)
-            futures[self.client.submit(fly_on_worker, job, reduce, pure=False, key=f"fly-{job.name}-{i}-"
-                                       f"{os.urandom(4).hex()}")] = (i, job)
+            key = f"fly-{job.name}-{i}-{os.urandom(4).hex()}"  # the index in jobs, second to last
+            futures[self.client.submit(fly_on_worker, self.plugin_name, job, reduce, pure=False, key=key)] = (i, job)
         try:
             for future in as_completed(futures):
                 i, job = futures.pop(future)
@@ -333,7 +334,8 @@ class Runner:
         the exception) for one that raised or was lost."""
         from distributed import as_completed
 
-        futures = {self.client.submit(call_on_worker, fn, *args, pure=False): i for i, args in enumerate(arguments)}
+        futures = {self.client.submit(call_on_worker, self.plugin_name, fn, *args, pure=False): i
+                   for i, args in enumerate(arguments)}
         try:
             for future in as_completed(futures):
                 i = futures.pop(future)
