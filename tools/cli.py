@@ -426,7 +426,7 @@ def cmd_experiment(args) -> int:
     print_tables(summary)
     failed = [r for c in summary["flown"] for r in summary["campaigns"][c].get("failed_runs", [])]
     print(f"quadpath experiment {args.campaign}: {len(summary['flown'])} campaign(s), "
-          f"{summary['wall_time_s']:.0f} s wall with {args.jobs} stack(s); report: {Path(args.out) / 'report.md'}"
+          f"{summary['wall_time_s']:.0f} s wall with {summary['jobs']} stack(s); report: {Path(args.out) / 'report.md'}"
           + (f"; FAILED runs: {', '.join(failed)}" if failed else ""))
     return 1 if failed else 0
 
