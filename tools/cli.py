@@ -187,6 +187,9 @@ def build_parser() -> Parser:
                    help="instead: the chain's real-time factor with N vehicles in one world, each N (e.g. 1 2 4)")
     b.add_argument("--fleet-laps", type=float, default=0.5, metavar="LAPS",
                    help="with --vehicles: laps of the helix each flight flies (default 0.5)")
+    b.add_argument("--campaign", type=Path, metavar="FILE.toml",
+                   help="instead: a campaign file's flights per hour on 1 and 2 local Dask workers, side by side")
+    b.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="with --campaign (default 1 2)")
 
     r = sub.add_parser("response", help="how much of a position error in the estimate reaches the vehicle: the closed "
                                         "loop's frequency response, follower by follower (in one process)")
@@ -226,6 +229,17 @@ def build_parser() -> Parser:
     e.add_argument("--sensors", default="ideal", metavar="PROFILE",
                    help=SENSORS_HELP + " for every run (default ideal, the paper's; realistic sets its own)")
     e.add_argument("--record", action="store_true", help="an MCAP file (flight.mcap) in every run's folder")
+    e.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="fly on this Dask cluster instead of --jobs local workers (README: Large campaigns)")
+
+    c = sub.add_parser("campaign", help="a sweep from a campaign file (followers x paths x winds x seeds x grids), "
+                                        "on Dask workers, resumable (README: Large campaigns)")
+    c.add_argument("file", type=Path, metavar="FILE.toml")
+    c.add_argument("--out", type=Path, help="results folder (default runs/campaign-<name>)")
+    c.add_argument("--jobs", type=int, default=2, help="local worker processes, one stack each (default 2)")
+    c.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask cluster instead of --jobs")
+    c.add_argument("--keep-truth", action="store_true", help="keep every run's truth log")
+    c.add_argument("--list", action="store_true", help="list the runs and their keys; fly nothing")
     return ap
 
 
@@ -255,6 +269,10 @@ def main(argv=None) -> int:
                     print("quadpath bench: error: --vehicles counts must be at least 1", file=sys.stderr)
                     return 2
                 return run_fleet_bench(args)
+            if args.campaign is not None:
+                from tools.campaign_bench import run_campaign_bench
+
+                return run_campaign_bench(args)
             from tools.bench import run_bench
 
             try:
@@ -266,6 +284,10 @@ def main(argv=None) -> int:
             return run_bench(args)
         if args.command == "experiment":
             return cmd_experiment(args)
+        if args.command == "campaign":
+            from tools.sweep_run import command as cmd_campaign
+
+            return cmd_campaign(args)
         if args.command == "plot":
             return cmd_plot(args)
         if args.command == "response":
@@ -456,7 +478,8 @@ def cmd_experiment(args) -> int:
         return cmd_realistic(args)
     names = list(CAMPAIGN_ORDER) if args.campaign == "all" else [args.campaign]
     summary = run_campaigns(names, args.out, args.followers or list(FOLLOWERS), args.jobs,
-                            getattr(args, "log_level", "WARNING"), sensors=sensors)
+                            getattr(args, "log_level", "WARNING"), sensors=sensors,
+                            scheduler=getattr(args, "scheduler", None))
     if getattr(args, "record", False):
         record_runs(Path(args.out))
     if not getattr(args, "keep_truth", False):
@@ -464,7 +487,7 @@ def cmd_experiment(args) -> int:
     print_tables(summary)
     failed = [r for c in summary["flown"] for r in summary["campaigns"][c].get("failed_runs", [])]
     print(f"quadpath experiment {args.campaign}: {len(summary['flown'])} campaign(s), "
-          f"{summary['wall_time_s']:.0f} s wall with {args.jobs} stack(s); report: {Path(args.out) / 'report.md'}"
+          f"{summary['wall_time_s']:.0f} s wall with {summary['jobs']} stack(s); report: {Path(args.out) / 'report.md'}"
           + (f"; FAILED runs: {', '.join(failed)}" if failed else ""))
     return 1 if failed else 0
 
@@ -489,7 +512,7 @@ def cmd_leaderboard(args, sensors: str = "ideal") -> int:
     try:
         campaign = LeaderboardCampaign(tuple(args.paths or PATHS), tuple(args.seeds or WIND_SEEDS), args.wind)
         results = run_leaderboard(args.out, args.followers, args.jobs, getattr(args, "log_level", "WARNING"),
-                                  campaign, sensors=sensors)
+                                  campaign, sensors=sensors, scheduler=getattr(args, "scheduler", None))
     except ValueError as exc:  # an unknown follower or path: nothing flown
         print(f"quadpath experiment leaderboard: error: {exc}", file=sys.stderr)
         return 2
@@ -517,7 +540,8 @@ def cmd_realistic(args) -> int:
     except (ValueError, FollowerError) as exc:
         print(f"quadpath experiment realistic: error: {exc}", file=sys.stderr)
         return 2
-    results = run_realistic(args.out, followers, tuple(args.seeds or SEEDS), args.jobs, laps=args.laps or LAPS)
+    results = run_realistic(args.out, followers, tuple(args.seeds or SEEDS), args.jobs, laps=args.laps or LAPS,
+                            scheduler=getattr(args, "scheduler", None))
     if getattr(args, "record", False):
         record_runs(Path(args.out))
     if not getattr(args, "keep_truth", False):
