@@ -11,11 +11,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from tools.plots.style import colour, label, save
+from tools.sweep_results import table
 
 
 def distance_by_condition(out: Path, summary: dict) -> Path | None:
-    from tools.sweep_run import table
-
     followers = summary["followers"]
     conditions, cells = table(summary["rows"], followers)
     if not conditions:

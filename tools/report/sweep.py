@@ -7,11 +7,10 @@ import json
 from pathlib import Path
 
 from tools.formatting import distance, number
+from tools.sweep_results import table
 
 
 def write_sweep_report(path: Path, summary: dict) -> None:
-    from tools.sweep_run import table
-
     rows = summary["rows"]
     followers = summary["followers"]
     by_status: dict[str, int] = {}
