@@ -9,7 +9,7 @@ each with its own autopilot and guidance (7 processes).
 * One pymavlink ground station on the shared GCS port hears system ids 1, 2 and 3; killing one
   vehicle's guidance sends only that vehicle into its offboard-loss failsafe while the others fly on
   in OFFBOARD.
-Short flights: a 4 m line at 2 m (a couple of seconds' following after the take-off)."""
+Short flights: the helix for a twentieth of a lap after the take-off, or a 4 m line at 2 m."""
 
 from __future__ import annotations
 
@@ -32,13 +32,12 @@ from tools.launch import Stack
 
 pytestmark = pytest.mark.integration
 
-SHORT_LINE = {"start": [0.0, 0.0, 2.0], "length_m": 4.0}
 #: the keys a single flight's metrics must share with each vehicle's: all but what the wall clock measured
 WALL_KEYS = {"wall_time_s", "realtime_factor", "run_dir", "physics_us_per_step", "compute_us_mean", "compute_us"}
 
 
 def test_three_vehicles_fly_each_exactly_as_one_alone(tmp_path):
-    alone_cfg = FlightConfig(follower="nlgl", path="line", laps=1, path_set=dict(SHORT_LINE), gcs_streams=False)
+    alone_cfg = FlightConfig(follower="nlgl", path="helix", laps=0.05, gcs_streams=False)
     alone = fly(alone_cfg, tmp_path / "alone")
     assert alone["completed"], alone.get("failure")
     fleet_cfg = replace(alone_cfg, vehicles=3)
