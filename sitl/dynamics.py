@@ -50,6 +50,28 @@ class RigidBodyState:
 CONTACT_SAMPLE_S = 0.004
 
 
+def _state_rates(u, v, w, p, q, r, phi, theta, psi, wrench, c):
+    """``Quadrotor.derivatives`` on loose floats (the position does not enter): the same operations
+    in the same order, for ``Quadrotor.step``."""
+    thrust, tx, ty, tz, gyro = wrench
+    m, g, jx, jy, jz, dx, dy, dz, fwx, fwy, fwz = c
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cs, ss = math.cos(psi), math.sin(psi)
+    r00, r01, r02 = cs * ct, cs * st * sf - ss * cf, cs * st * cf + ss * sf
+    r10, r11, r12 = ss * ct, ss * st * sf + cs * cf, ss * st * cf - cs * sf
+    r20, r21, r22 = -st, ct * sf, ct * cf
+    ax = (-dx * u + r00 * fwx + r10 * fwy + r20 * fwz) / m - g * r20
+    ay = (-dy * v + r01 * fwx + r11 * fwy + r21 * fwz) / m - g * r21
+    az = (thrust - dz * w + r02 * fwx + r12 * fwy + r22 * fwz) / m - g * r22
+    sq_cr = sf * q + cf * r
+    return (ax - (q * w - r * v), ay - (r * u - p * w), az - (p * v - q * u),
+            r00 * u + r01 * v + r02 * w, r10 * u + r11 * v + r12 * w, r20 * u + r21 * v + r22 * w,
+            (tx + gyro * q + (jy - jz) * q * r) / jx, (ty - gyro * p + (jz - jx) * p * r) / jy,
+            (tz + (jx - jy) * p * q) / jz,
+            p + st / ct * sq_cr, cf * q - sf * r, sq_cr / ct)
+
+
 class Quadrotor:
     """The vehicle: rigid body + motors + ground contact, advanced in steps of ``dt`` seconds."""
 
@@ -136,7 +158,91 @@ class Quadrotor:
 
     # --- time -----------------------------------------------------------------------------------
     def step(self) -> None:
-        """Advance one fixed step of ``dt`` (RK4 for the body, exact lag for the motors)."""
+        """Advance one fixed step of ``dt`` (RK4 for the body, exact lag for the motors).
+
+        The arithmetic of ``reference_step`` (``wrench`` and ``derivatives`` at the four RK4 stages)
+        written out on local floats: no tuple per stage, no attribute look-up per derivative.  The
+        operations and their order are the same, so are the bits (tests/test_dynamics.py), at about
+        half the cost; the simulator takes 1000 of these per simulated second."""
+        motors = self.motors
+        a, b = motors.decay_half, motors.decay_full
+        w1, w2, w3, w4 = motors.rpm
+        t1, t2, t3, t4 = motors.target_rpm
+        if self._contact_steps:
+            self._contact_steps -= 1
+        al = self._alloc
+        a0, a1, a2, a3 = al
+        sp0, sp1, sp2, sp3 = self._spin
+        gy = self._gyro
+        # eq. (7) at t (now)
+        q1, q2, q3, q4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
+        thrust0 = a0[0] * q1 + a0[1] * q2 + a0[2] * q3 + a0[3] * q4
+        end = [t1 + (w1 - t1) * b, t2 + (w2 - t2) * b, t3 + (w3 - t3) * b, t4 + (w4 - t4) * b]
+        if self.on_ground and not self._lifts_off(thrust0):
+            motors.rpm = end
+            return
+        self.on_ground = False
+        wrench0 = (thrust0, a1[0] * q1 + a1[1] * q2 + a1[2] * q3 + a1[3] * q4,
+                   a2[0] * q1 + a2[1] * q2 + a2[2] * q3 + a2[3] * q4,
+                   a3[0] * q1 + a3[1] * q2 + a3[2] * q3 + a3[3] * q4,
+                   gy * (sp0 * w1 + sp1 * w2 + sp2 * w3 + sp3 * w4))
+        # ... at t + h/2 and t + h, from the exact motor lag
+        m1, m2, m3, m4 = t1 + (w1 - t1) * a, t2 + (w2 - t2) * a, t3 + (w3 - t3) * a, t4 + (w4 - t4) * a
+        q1, q2, q3, q4 = m1 * m1, m2 * m2, m3 * m3, m4 * m4
+        wrench_half = (a0[0] * q1 + a0[1] * q2 + a0[2] * q3 + a0[3] * q4,
+                       a1[0] * q1 + a1[1] * q2 + a1[2] * q3 + a1[3] * q4,
+                       a2[0] * q1 + a2[1] * q2 + a2[2] * q3 + a2[3] * q4,
+                       a3[0] * q1 + a3[1] * q2 + a3[2] * q3 + a3[3] * q4,
+                       gy * (sp0 * m1 + sp1 * m2 + sp2 * m3 + sp3 * m4))
+        m1, m2, m3, m4 = end
+        q1, q2, q3, q4 = m1 * m1, m2 * m2, m3 * m3, m4 * m4
+        wrench_end = (a0[0] * q1 + a0[1] * q2 + a0[2] * q3 + a0[3] * q4,
+                      a1[0] * q1 + a1[1] * q2 + a1[2] * q3 + a1[3] * q4,
+                      a2[0] * q1 + a2[1] * q2 + a2[2] * q3 + a2[3] * q4,
+                      a3[0] * q1 + a3[1] * q2 + a3[2] * q3 + a3[3] * q4,
+                      gy * (sp0 * m1 + sp1 * m2 + sp2 * m3 + sp3 * m4))
+        h = self.dt
+        hh = 0.5 * h
+        body = self.body
+        u, v, w, x, y, z = body.u, body.v, body.w, body.x, body.y, body.z
+        p, q, r, phi, theta, psi = body.p, body.q, body.r, body.phi, body.theta, body.psi
+        c = self._constants()
+        f = _state_rates
+        # the four stages (positions do not enter the rates, so only the others are staged)
+        du1, dv1, dw1, dx1, dy1, dz1, dp1, dq1, dr1, da1, db1, dc1 = f(u, v, w, p, q, r, phi, theta, psi, wrench0, c)
+        du2, dv2, dw2, dx2, dy2, dz2, dp2, dq2, dr2, da2, db2, dc2 = f(
+            u + hh * du1, v + hh * dv1, w + hh * dw1, p + hh * dp1, q + hh * dq1, r + hh * dr1,
+            phi + hh * da1, theta + hh * db1, psi + hh * dc1, wrench_half, c)
+        du3, dv3, dw3, dx3, dy3, dz3, dp3, dq3, dr3, da3, db3, dc3 = f(
+            u + hh * du2, v + hh * dv2, w + hh * dw2, p + hh * dp2, q + hh * dq2, r + hh * dr2,
+            phi + hh * da2, theta + hh * db2, psi + hh * dc2, wrench_half, c)
+        du4, dv4, dw4, dx4, dy4, dz4, dp4, dq4, dr4, da4, db4, dc4 = f(
+            u + h * du3, v + h * dv3, w + h * dw3, p + h * dp3, q + h * dq3, r + h * dr3,
+            phi + h * da3, theta + h * db3, psi + h * dc3, wrench_end, c)
+        h6 = h / 6.0
+        s1 = (u + h6 * (du1 + 2.0 * du2 + 2.0 * du3 + du4), v + h6 * (dv1 + 2.0 * dv2 + 2.0 * dv3 + dv4),
+              w + h6 * (dw1 + 2.0 * dw2 + 2.0 * dw3 + dw4), x + h6 * (dx1 + 2.0 * dx2 + 2.0 * dx3 + dx4),
+              y + h6 * (dy1 + 2.0 * dy2 + 2.0 * dy3 + dy4), z + h6 * (dz1 + 2.0 * dz2 + 2.0 * dz3 + dz4),
+              p + h6 * (dp1 + 2.0 * dp2 + 2.0 * dp3 + dp4), q + h6 * (dq1 + 2.0 * dq2 + 2.0 * dq3 + dq4),
+              r + h6 * (dr1 + 2.0 * dr2 + 2.0 * dr3 + dr4), phi + h6 * (da1 + 2.0 * da2 + 2.0 * da3 + da4),
+              theta + h6 * (db1 + 2.0 * db2 + 2.0 * db3 + db4), psi + h6 * (dc1 + 2.0 * dc2 + 2.0 * dc3 + dc4))
+        motors.rpm = end
+        if s1[5] <= 0.0 and dz4 <= 0.0:  # touchdown: ground contact holds the vehicle, level
+            self._touch_down(s1, h)
+            return
+        body.set(s1)
+
+    def _constants(self) -> tuple:
+        """What ``_state_rates`` needs besides the state: the airframe's numbers and the wind's force."""
+        af = self.airframe
+        jx, jy, jz = af.inertia
+        dx, dy, dz = af.linear_drag
+        fwx, fwy, fwz = self.wind_force
+        return af.mass, af.gravity, jx, jy, jz, dx, dy, dz, fwx, fwy, fwz
+
+    def reference_step(self) -> None:
+        """``step`` as the equations read: ``wrench`` and ``derivatives`` on state tuples (the
+        readable form, kept to check ``step`` against)."""
         now, half, end = self.motors.stage_speeds()
         if self._contact_steps:
             self._contact_steps -= 1
@@ -155,14 +261,19 @@ class Quadrotor:
         h6 = h / 6.0
         s1 = tuple(a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(s0, k1, k2, k3, k4))
         self.motors.rpm = end
-        if s1[5] <= 0.0 and k4[5] <= 0.0:  # touchdown: ground contact holds the vehicle, level
-            self.on_ground = True
-            # the contact stops the descent: the accelerometer feels it (body z up, level) as a real one
-            # feels the impact, spread over one sensor sample, so an estimator integrating it sees the stop
-            self._contact_accel = -s1[2] / CONTACT_SAMPLE_S
-            self._contact_steps = max(round(CONTACT_SAMPLE_S / h), 1)
-            s1 = (0.0, 0.0, 0.0, s1[3], s1[4], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, s1[11])
+        if s1[5] <= 0.0 and k4[5] <= 0.0:
+            self._touch_down(s1, h)
+            return
         self.body.set(s1)
+
+    def _touch_down(self, s1, h: float) -> None:
+        """Ground contact holds the vehicle, level.  The contact stops the descent: the accelerometer
+        feels it (body z up, level) as a real one feels the impact, spread over one sensor sample, so
+        an estimator integrating it sees the stop."""
+        self.on_ground = True
+        self._contact_accel = -s1[2] / CONTACT_SAMPLE_S
+        self._contact_steps = max(round(CONTACT_SAMPLE_S / h), 1)
+        self.body.set((0.0, 0.0, 0.0, s1[3], s1[4], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, s1[11]))
 
     def _lifts_off(self, thrust: float) -> bool:
         """On the ground the vehicle stays until the upward force exceeds its weight."""
@@ -181,7 +292,8 @@ class Quadrotor:
         """(specific force in body axes, velocity in world axes), paper frames, from one evaluation
         of the derivatives: the sensors and the truth log need both every HIL step."""
         b = self.body
-        d = self.derivatives(b.as_tuple(), self.wrench(self.motors.rpm))
+        d = _state_rates(b.u, b.v, b.w, b.p, b.q, b.r, b.phi, b.theta, b.psi, self.wrench(self.motors.rpm),
+                         self._constants())  # = derivatives(), as in step()
         g = self.airframe.gravity
         st, ct = math.sin(b.theta), math.cos(b.theta)
         sf, cf = math.sin(b.phi), math.cos(b.phi)

@@ -1,8 +1,10 @@
 """The simulator's side of PX4's simulator protocol, over UDP 127.0.0.1:4560 (compat facts §1).
 
 The autopilot connects by sending a HEARTBEAT.  Each HIL step the simulator sends its sensor
-messages (HIL_SENSOR last), waits for HIL_ACTUATOR_CONTROLS with the same time_usec, records the
-truth, and steps the physics — the PX4 lockstep contract (DESIGN §5).  In real-time mode it also
+messages (HIL_SENSOR last), waits for HIL_ACTUATOR_CONTROLS with the same time_usec, steps the
+physics and sends the next sensors — the PX4 lockstep contract (DESIGN §5).  Whatever the autopilot
+does not wait for (the truth log's row, the zenoh truth stream) is done after the sensors are sent,
+while the autopilot computes on the other core.  In real-time mode it also
 paces the steps to the wall clock (× a speed factor).  Nothing else advances simulated time.
 
 An autopilot that stops answering stops the simulation where it is: the step waits (its sensors sent
@@ -93,6 +95,7 @@ class HilServer:
         self._autopilot_seen = False
         self._heard_wall = 0.0  # the last datagram from the autopilot (wall clock)
         self._heartbeat_wall = 0.0  # its last HEARTBEAT
+        self._unrecorded = None  # the last step's truth row, written once the next sensors are out
         self.finished = False
 
     # --- the loop -------------------------------------------------------------------------------
@@ -117,7 +120,9 @@ class HilServer:
             if self.finished:
                 break
             costs = self.stats.costs
-            self.recorder.record(self.sim.truth_row(obs))
+            # the row is complete now (this step's state and the commands just applied); it is written
+            # after the next step's sensors are sent, while the autopilot computes (off the critical path)
+            self._unrecorded = self.sim.truth_row(obs)
             costs.mark("truth")
             self.sim.advance()
             costs.mark("physics")
@@ -138,7 +143,8 @@ class HilServer:
         link.send_frames(frames)
         costs.mark("send")
         sent = asked = time.perf_counter()
-        self.recorder.publish_pending(sim.t)  # while the autopilot computes
+        self._record_unrecorded()  # while the autopilot computes
+        self.recorder.publish_pending(sim.t)
         costs.mark("truth")
         lost = held = False
         while not self.finished:
@@ -170,8 +176,16 @@ class HilServer:
                             "truth log complete to its last step (%d rows)", AUTOPILOT_LOSS_S, sim.t,
                             self.recorder.rows)
 
+    def _record_unrecorded(self) -> None:
+        """Write the last step's truth row, held back so that the next sensors go out first.  Called
+        before anything else may touch the log (a control-plane reset rotates it, a pause, the end)."""
+        if self._unrecorded is not None:
+            self.recorder.record(self._unrecorded)
+            self._unrecorded = None
+
     def _service(self, timeout: float, want_actuators_for: int | None = None):
         """Read the link and the control plane for at most ``timeout`` s; return a matching reply."""
+        self._record_unrecorded()  # a control-plane op (a log rotation, a status) sees every step taken
         deadline = time.perf_counter() + timeout
         costs = self.stats.costs
         while True:
@@ -256,6 +270,7 @@ class HilServer:
         return out
 
     def finish(self) -> None:
+        self._record_unrecorded()
         self.recorder.close()
         summary = self.summary()
         if self.summary_path is not None:

@@ -196,3 +196,26 @@ def test_wind_force_pushes_the_vehicle_along_its_direction():
     for _ in range(1000):
         q.step()
     assert q.body.x == pytest.approx(0.5 * (1.0 / AF.mass) * 1.0**2, rel=1e-6)  # x = F t² / 2m
+
+
+def test_step_is_the_reference_step_bit_for_bit():
+    # The written-out step must do the equations' arithmetic exactly: the same bits as the readable
+    # reference_step through a lift-off, a wind gust on and off, asymmetric throttle and a touchdown.
+    fast, slow = Quadrotor(AF), Quadrotor(AF)
+    fast.place(z=0.0)
+    slow.place(z=0.0)
+    for i in range(4600):  # up to 1.2 s, down from 2.4 s, on the ground at about 4.4 s
+        if i % 4 == 0:  # a HIL step: new commands and wind held for four physics steps
+            climb = 6.0 if i < 1200 else (-15.0 if i > 2400 else 0.0)
+            k = i // 4
+            percent = [AF.hover_percent + climb + 0.7 * math.sin(0.05 * k + j) for j in range(4)]
+            wind = (0.4 * math.sin(0.02 * k), -0.3, 0.1) if 800 < i < 2000 else (0.0, 0.0, 0.0)
+            for q in (fast, slow):
+                q.motors.command(percent)
+                q.wind_force = wind
+        fast.step()
+        slow.reference_step()
+        assert fast.body.as_tuple() == slow.body.as_tuple(), f"step {i}"
+        assert fast.motors.rpm == slow.motors.rpm and fast.on_ground == slow.on_ground
+        assert (fast._contact_steps, fast._contact_accel) == (slow._contact_steps, slow._contact_accel)
+    assert slow.on_ground and slow.body.x != 0.0  # it did lift off, drift and touch down again
