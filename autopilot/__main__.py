@@ -103,7 +103,7 @@ def write_summary(path: Path, fc: FlightController) -> None:
     client = fc.lockstep  # a client still registered at exit counts too
     answered = fc.lockstep_answered + (client.answered if client is not None else 0)
     misses = fc.lockstep_misses + (client.misses if client is not None else 0)
-    summary = {"ticks": fc.costs.ticks, "tick_costs": fc.costs.summary(),
+    summary = {"ticks": fc.costs.ticks, "tick_costs": fc.costs.summary(), "waits": fc.waiter.summary(),
                "lockstep": {"answered": answered, "misses": misses},
                "links": {ln.name: {"rx": ln.endpoint.rx_messages, "dropped": ln.endpoint.rx_dropped,
                                    "signing_rejected": dict(ln.endpoint.rx_rejected),

@@ -311,11 +311,14 @@ class FlightController:
         self.time_us = t_us
         t = self.t
         self.estimate = self.estimator.update(t)
-        due = [(link, link.due(t_us)) for link in self.links]
         client, link = self.lockstep, self._lockstep_link
+        # only the lockstep link's schedule is needed before the actuators (its sample); the other
+        # links' are read after them: nothing before the actuators touches their streams
+        sample_link = link if client is not None else None
+        sample_due = sample_link.due(t_us) if sample_link is not None else []
         costs.mark("control")
         if client is not None:
-            self._send_lockstep_sample(t_us, due)
+            self._send_lockstep_sample(t_us, [(sample_link, sample_due)])
             costs.mark("sample")
             self._wait_for_answers(t_us)
             client, link = self.lockstep, self._lockstep_link
@@ -334,6 +337,7 @@ class FlightController:
         self.hil.send(self._last_actuators)
         costs.mark("actuators")
         # --- off the critical path ---
+        due = [(ln, sample_due if ln is sample_link else ln.due(t_us)) for ln in self.links]
         self.last_tick_us = t_us
         self._last_tick_wall = time.perf_counter()
         status_due = self._status_pub is not None and t_us >= self._next_status_us

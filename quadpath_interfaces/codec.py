@@ -143,11 +143,16 @@ class Record:
     @classmethod
     def unpack(cls, frame) -> Record:
         """Decode an unsigned MAVLink 2 frame of this type whose length and CRC were checked."""
-        size = cls.payload_struct.size
-        payload = bytes(frame[HEADER_LEN:-2])
-        if len(payload) < size:
-            payload += bytes(size - len(payload))
-        rec = cls._from_values(cls.payload_struct.unpack(payload))
+        unpacker = cls.payload_struct
+        size = unpacker.size
+        if len(frame) == HEADER_LEN + size + 2:  # the whole payload: read it in place
+            values = unpacker.unpack_from(frame, HEADER_LEN)
+        else:  # trailing zeros were cut (or it does not fit, which unpack refuses)
+            payload = bytes(frame[HEADER_LEN:-2])
+            if len(payload) < size:
+                payload += bytes(size - len(payload))
+            values = unpacker.unpack(payload)
+        rec = cls._from_values(values)
         rec._seq, rec._src_system, rec._src_component = frame[4], frame[5], frame[6]
         rec._msgbuf = frame
         return rec

@@ -267,6 +267,7 @@ class HilServer:
     def summary(self) -> dict:
         out = self.stats.summary(self.sim)
         out["truth_rows"] = self.recorder.rows
+        out["reply_waits"] = self.reply_waiter.summary()
         return out
 
     def finish(self) -> None:
