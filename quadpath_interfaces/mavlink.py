@@ -13,7 +13,6 @@ import os
 import select
 import socket
 import time
-from collections import deque
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -266,43 +265,23 @@ class SocketWaiter:
     In lockstep the partner answers within tens of µs, and a process woken from sleep costs more
     than that (a loopback round trip falls from ~120 to ~40 µs here).  Spinning only pays while a
     core is free for the partner, so the waiter keeps a running hit rate and stops spinning for a
-    while when most spins end empty (a loaded machine, or several stacks sharing the cores).
-
-    With ``nap`` it first sleeps through the part of the wait that the partner always needs (the
-    shortest of the last NAP_HISTORY waits, less half the spin): a process polling while the partner
-    computes takes cycles from it wherever the two share a core (hyperthreads, a third process)."""
+    while when most spins end empty (a loaded machine, or several stacks sharing the cores).  It
+    counts its spins, the spins that found data and the sleeps (``summary``), for ``quadpath bench``.
+    (Sleeping first through the part of the wait the partner always needs was measured too, README
+    *Performance*: it did not pay.)"""
 
     BACK_OFF_WAITS = 2000
-    NAP_HISTORY = 32
-    MIN_NAP_S = 100e-6  # shorter naps cost more than they save (timer slack, the wake-up itself)
 
-    def __init__(self, spin_s: float = 0.0, nap: bool | None = None):
+    def __init__(self, spin_s: float = 0.0):
         self.spin_s = spin_s
-        self.nap = (os.environ.get("QUADPATH_WAIT_NAP", "0") == "1") if nap is None else nap
         self._hit_rate = 1.0
         self._skip = 0
-        self._recent: deque = deque(maxlen=self.NAP_HISTORY)
-        self.naps = self.spins = self.hits = self.sleeps = 0
+        self.spins = self.hits = self.sleeps = 0
 
     def wait(self, socks: list, timeout_s: float) -> list:
         if self.spin_s <= 0.0 or timeout_s <= 0.0:
             return select.select(socks, [], [], max(timeout_s, 0.0))[0]
-        start = time.perf_counter()
-        ready = self._wait(socks, timeout_s, start)
-        if ready and self.nap:
-            self._recent.append(time.perf_counter() - start)
-        return ready
-
-    def _wait(self, socks: list, timeout_s: float, start: float) -> list:
-        if self.nap and len(self._recent) == self.NAP_HISTORY:
-            nap = min(self._recent) - 0.5 * self.spin_s
-            if nap >= self.MIN_NAP_S:
-                self.naps += 1
-                ready = select.select(socks, [], [], min(nap, timeout_s))[0]
-                if ready:
-                    return ready
-                timeout_s -= time.perf_counter() - start
-        if self._skip == 0 and timeout_s > 0.0:
+        if self._skip == 0:
             self.spins += 1
             end = time.perf_counter() + min(self.spin_s, timeout_s)
             while True:
@@ -318,11 +297,11 @@ class SocketWaiter:
             if self._hit_rate < 0.3:
                 self._skip, self._hit_rate = self.BACK_OFF_WAITS, 1.0
             timeout_s -= self.spin_s
-        elif self._skip:
+        else:
             self._skip -= 1
         self.sleeps += 1
         return select.select(socks, [], [], max(timeout_s, 0.0))[0]
 
     def summary(self) -> dict:
-        """How the waits went: naps taken, spins, spins that found data, sleeps until woken."""
-        return {"naps": self.naps, "spins": self.spins, "spin_hits": self.hits, "sleeps": self.sleeps}
+        """How the waits went: spins, spins that found data, sleeps until woken (or timed out)."""
+        return {"spins": self.spins, "spin_hits": self.hits, "sleeps": self.sleeps}

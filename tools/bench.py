@@ -5,8 +5,8 @@
   ratio: how close the chain comes to the speed of its own physics;
 * where each process spends its wall time per HIL tick, from the counters every program keeps
   (quadpath_interfaces.tick_costs);
-* with ``--extras``: µs per 1 ms RK4 step in plain floats against the same step on small numpy
-  arrays, and one NLGL lap with HEARTBEAT-only GCS streams and with sleep-only waits.
+* with ``--extras``: µs per 1 ms RK4 step (the simulator's, its readable reference, the same step
+  on small numpy arrays), and one NLGL lap with HEARTBEAT-only GCS streams and with sleep-only waits.
 
 And Table 6's computational effort for the experiments: a follower replayed on a measured lap's
 states (``Replay``) against the dynamics step (``computational_effort``).
@@ -41,16 +41,18 @@ COMPUTE_ROUNDS = 5  # interleaved timing rounds of every follower and the dynami
 PHYSICS_BENCH_STEPS = 5000  # dynamics steps timed per round
 
 
-def physics_us_per_step(steps: int = 20000) -> float:
+def physics_us_per_step(steps: int = 20000, reference: bool = False) -> float:
+    """µs per 1 ms RK4 step of the simulator (``reference``: its readable reference_step)."""
     af = load_airframe()
     q = Quadrotor(af)
     q.place(z=3.0)
     q.motors.command([af.hover_percent + 1.0, af.hover_percent, af.hover_percent - 1.0, af.hover_percent])
+    step = q.reference_step if reference else q.step
     best = math.inf
     for _ in range(3):
         t0 = time.perf_counter()
         for _ in range(steps):
-            q.step()
+            step()
         best = min(best, (time.perf_counter() - t0) / steps)
     return best * 1e6
 
@@ -208,10 +210,12 @@ def extras(out_dir: Path) -> dict:
     """The older side-by-side figures: the plain-float physics against numpy, and what the GCS
     streams and the spinning waits are worth (one NLGL lap each way)."""
     results: dict = {"physics_us_per_step": physics_us_per_step(),
+                     "physics_reference_us_per_step": physics_us_per_step(reference=True),
                      "physics_numpy_us_per_step": numpy_physics_us_per_step()}
     results["physics_numpy_ratio"] = results["physics_numpy_us_per_step"] / results["physics_us_per_step"]
     print(f"\nphysics: {results['physics_us_per_step']:.1f} µs per 1 ms step "
-          f"(numpy arrays: {results['physics_numpy_us_per_step']:.1f} µs, ×{results['physics_numpy_ratio']:.0f})")
+          f"(the readable reference step: {results['physics_reference_us_per_step']:.1f} µs; "
+          f"numpy arrays: {results['physics_numpy_us_per_step']:.1f} µs, ×{results['physics_numpy_ratio']:.0f})")
     runs = {"default": FlightConfig(follower="nlgl", laps=1),
             "heartbeat_only_gcs": FlightConfig(follower="nlgl", laps=1, gcs_streams=False),
             "sleep_only_waits": FlightConfig(follower="nlgl", laps=1, spin_us=0.0)}
