@@ -103,12 +103,13 @@ def write_summary(path: Path, fc: FlightController) -> None:
     client = fc.lockstep  # a client still registered at exit counts too
     answered = fc.lockstep_answered + (client.answered if client is not None else 0)
     misses = fc.lockstep_misses + (client.misses if client is not None else 0)
-    summary = {"ticks": fc.costs.ticks, "tick_costs": fc.costs.summary(), "waits": fc.waiter.summary(),
+    summary = {"ticks": fc.costs.ticks, "tick_costs": fc.costs.summary(),
                "lockstep": {"answered": answered, "misses": misses},
                "links": {ln.name: {"rx": ln.endpoint.rx_messages, "dropped": ln.endpoint.rx_dropped,
                                    "signing_rejected": dict(ln.endpoint.rx_rejected),
                                    "tx_datagrams": ln.endpoint.tx_messages} for ln in fc.links},
                "signing": fc.signing.active}
+    summary["waits"] = fc.waiter.summary()  # how its lockstep waits went (spins, hits, sleeps)
     path.write_text(json.dumps(summary, indent=2))
 
 
