@@ -106,6 +106,7 @@ def write_summary(path: Path, fc: FlightController) -> None:
                                    "signing_rejected": dict(ln.endpoint.rx_rejected),
                                    "tx_datagrams": ln.endpoint.tx_messages} for ln in fc.links},
                "signing": fc.signing.active}
+    summary["waits"] = fc.waiter.summary()  # how its lockstep waits went (spins, hits, sleeps)
     path.write_text(json.dumps(summary, indent=2))
 
 

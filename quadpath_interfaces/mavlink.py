@@ -265,7 +265,10 @@ class SocketWaiter:
     In lockstep the partner answers within tens of µs, and a process woken from sleep costs more
     than that (a loopback round trip falls from ~120 to ~40 µs here).  Spinning only pays while a
     core is free for the partner, so the waiter keeps a running hit rate and stops spinning for a
-    while when most spins end empty (a loaded machine, or several stacks sharing the cores)."""
+    while when most spins end empty (a loaded machine, or several stacks sharing the cores).  It
+    counts its spins, the spins that found data and the sleeps (``summary``), for ``quadpath bench``.
+    (Sleeping first through the part of the wait the partner always needs was measured too, README
+    *Performance*: it did not pay.)"""
 
     BACK_OFF_WAITS = 2000
 
@@ -273,13 +276,18 @@ class SocketWaiter:
         self.spin_s = spin_s
         self._hit_rate = 1.0
         self._skip = 0
+        self.spins = self.hits = self.sleeps = 0
 
     def wait(self, socks: list, timeout_s: float) -> list:
-        if self.spin_s > 0.0 and self._skip == 0 and timeout_s > 0.0:
+        if self.spin_s <= 0.0 or timeout_s <= 0.0:
+            return select.select(socks, [], [], max(timeout_s, 0.0))[0]
+        if self._skip == 0:
+            self.spins += 1
             end = time.perf_counter() + min(self.spin_s, timeout_s)
             while True:
                 ready = select.select(socks, [], [], 0.0)[0]
                 if ready:
+                    self.hits += 1
                     self._hit_rate = 0.95 * self._hit_rate + 0.05
                     return ready
                 if time.perf_counter() >= end:
@@ -289,6 +297,11 @@ class SocketWaiter:
             if self._hit_rate < 0.3:
                 self._skip, self._hit_rate = self.BACK_OFF_WAITS, 1.0
             timeout_s -= self.spin_s
-        elif self._skip:
+        else:
             self._skip -= 1
+        self.sleeps += 1
         return select.select(socks, [], [], max(timeout_s, 0.0))[0]
+
+    def summary(self) -> dict:
+        """How the waits went: spins, spins that found data, sleeps until woken (or timed out)."""
+        return {"spins": self.spins, "spin_hits": self.hits, "sleeps": self.sleeps}

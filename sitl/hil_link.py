@@ -1,8 +1,10 @@
 """The simulator's side of PX4's simulator protocol, over UDP 127.0.0.1:4560 (compat facts §1).
 
 The autopilot connects by sending a HEARTBEAT.  Each HIL step the simulator sends its sensor
-messages (HIL_SENSOR last), waits for HIL_ACTUATOR_CONTROLS with the same time_usec, records the
-truth, and steps the physics — the PX4 lockstep contract (DESIGN §5).  In real-time mode it also
+messages (HIL_SENSOR last), waits for HIL_ACTUATOR_CONTROLS with the same time_usec, steps the
+physics and sends the next sensors — the PX4 lockstep contract (DESIGN §5).  Whatever the autopilot
+does not wait for (the truth log's row, the zenoh truth stream) is done after the sensors are sent,
+while the autopilot computes on the other core.  In real-time mode it also
 paces the steps to the wall clock (× a speed factor).  Nothing else advances simulated time.
 
 Several vehicles share the world and its clock (quadpath_interfaces.fleet): each has its own
@@ -97,6 +99,7 @@ class Vehicle:
     autopilot_seen: bool = False
     heard_wall: float = 0.0  # the last datagram from its autopilot (wall clock)
     heartbeat_wall: float = 0.0  # its last HEARTBEAT
+    unrecorded: Any = None  # the last step's truth row, written once the next sensors are out
 
     @property
     def paused(self) -> bool:
@@ -167,8 +170,10 @@ class HilServer:
             if self.finished:
                 break
             costs = self.stats.costs
+            # the rows are complete now (this step's state and the commands just applied); they are written
+            # after the next step's sensors are sent, while the autopilots compute (off the critical path)
             for v, obs in zip(self.vehicles, observations):
-                v.recorder.record(v.sim.truth_row(obs))
+                v.unrecorded = v.sim.truth_row(obs)
             if self.separation is not None:
                 self._watch_separation(observations)
             costs.mark("truth")
@@ -197,8 +202,9 @@ class HilServer:
             v.link.send_frames(frames)
         costs.mark("send")
         asked = time.perf_counter()
+        self._record_unrecorded()  # while the autopilots compute
         for v in self.vehicles:
-            v.recorder.publish_pending(v.sim.t)  # while the autopilots compute
+            v.recorder.publish_pending(v.sim.t)
         costs.mark("truth")
         observations = []
         for v, (obs, frames) in zip(self.vehicles, sent):  # in turn: the others' answers wait in their sockets
@@ -257,8 +263,17 @@ class HilServer:
                 return
             select.select([v.link.sock for v in self.vehicles], [], [], min(left, 0.05))
 
+    def _record_unrecorded(self) -> None:
+        """Write the last step's truth rows, held back so that the next sensors go out first.  Called
+        before anything else may touch a log (a control-plane reset rotates it, a pause, the end)."""
+        for v in self.vehicles:
+            if v.unrecorded is not None:
+                v.recorder.record(v.unrecorded)
+                v.unrecorded = None
+
     def _service(self, v: Vehicle, timeout: float, want_actuators_for: int | None = None):
         """Read ``v``'s link and every control plane for at most ``timeout`` s; return a matching reply."""
+        self._record_unrecorded()  # a control-plane op (a log rotation, a status) sees every step taken
         deadline = time.perf_counter() + timeout
         costs = self.stats.costs
         while True:
@@ -350,6 +365,7 @@ class HilServer:
     def summary(self) -> dict:
         out = self.stats.summary(self.sim)
         out["truth_rows"] = self.vehicles[0].recorder.rows
+        out["reply_waits"] = self.vehicles[0].reply_waiter.summary()
         if len(self.vehicles) > 1:
             out["vehicles"] = [{"name": v.name, "origin_ned": list(v.origin_ned), "truth_rows": v.recorder.rows}
                                for v in self.vehicles]
@@ -358,6 +374,7 @@ class HilServer:
         return out
 
     def finish(self) -> None:
+        self._record_unrecorded()
         for v in self.vehicles:
             v.recorder.close()
         summary = self.summary()
