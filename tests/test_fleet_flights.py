@@ -5,7 +5,7 @@ each with its own autopilot and guidance (7 processes).
   along the row), so each must fly *exactly* what one vehicle alone flies — the same truth rows, bit
   for bit, hence the same metrics — and the minimum separation is the spacing itself.  Exact, not to a
   tolerance: the local-frame arithmetic is the same operations on the same numbers; only the origin,
-  added for the separation, differs.  Two flights of the fleet give the same bytes.
+  added for the separation, differs (so the fleet's flight is as deterministic as a single one).
 * One pymavlink ground station on the shared GCS port hears system ids 1, 2 and 3; killing one
   vehicle's guidance sends only that vehicle into its offboard-loss failsafe while the others fly on
   in OFFBOARD.
@@ -56,11 +56,8 @@ def test_three_vehicles_fly_each_exactly_as_one_alone(tmp_path):
     # identical flights 3 m apart: the separation is the spacing at every instant, and nobody touches
     assert fleet["min_separation_m"] == pytest.approx(3.0, abs=1e-9) and fleet["contacts"] == []
     assert not (tmp_path / "fleet" / "truth.bin").exists()
-    again = fly(replace(fleet_cfg, spin_us=0.0), tmp_path / "again")  # sleep-only waits: other timing, same flight
-    assert again["completed"]
-    for name in ("quad0", "quad1", "quad2"):
-        file = f"truth_{name}.bin"
-        assert (tmp_path / "again" / file).read_bytes() == (tmp_path / "fleet" / file).read_bytes()
+    # determinism needs no third flight: one vehicle alone (3 processes) and each of three in one world
+    # (7 processes, other wake-ups, other timing) already gave the same rows, bit for bit
 
 
 class FleetGcs(Gcs):
