@@ -45,6 +45,44 @@ def sweep_file(tmp_path: Path) -> Path:
     return path
 
 
+def process_tree(pid: int) -> set[int]:
+    """``pid`` and its descendants, from /proc."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        children.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    tree, todo = set(), [pid]
+    while todo:
+        tree.add(p := todo.pop())
+        todo += children.get(p, [])
+    return tree
+
+
+def tcp_listeners(pids: set[int]) -> list[str]:
+    """The local addresses ("127.0.0.1:PORT", "0.0.0.0:PORT", v6 as hex) these processes listen on."""
+    inodes = set()
+    for pid in pids:
+        for fd in Path(f"/proc/{pid}/fd").glob("*"):
+            try:
+                target = os.readlink(fd)
+            except OSError:
+                continue
+            if target.startswith("socket:["):
+                inodes.add(target[8:-1])
+    out = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            cols = line.split()
+            if cols[3] == "0A" and cols[9] in inodes:  # LISTEN
+                host, port = cols[1].split(":")
+                name = ".".join(str(int(host[i:i + 2], 16)) for i in (6, 4, 2, 0)) if len(host) == 8 else host
+                out.append(f"{name}:{int(port, 16)}")
+    return out
+
+
 def flight_part(row: dict) -> dict:
     return {k: v for k, v in row.items() if k not in WALL_CLOCK}
 
@@ -152,13 +190,18 @@ def test_a_cli_cluster_loses_no_run_when_a_worker_is_killed_mid_campaign(tmp_pat
     programs: set[int] = set()
     worker_pids: set[int] = set()
     try:
-        start("scheduler", ["scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"])
+        # --no-dashboard alone still serves HTTP (health, metrics) on 0.0.0.0: that address is given too
+        start("scheduler", ["scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard",
+                            "--dashboard-address", "127.0.0.1:0"])
         start("workers", ["worker", address, "--nworkers", "2", "--nthreads", "1", "--host", "127.0.0.1",
-                          "--no-dashboard", "--memory-limit", "0", "--name", "w"])
+                          "--no-dashboard", "--dashboard-address", "127.0.0.1:0", "--memory-limit", "0",
+                          "--name", "w"])
         with Runner(tmp_path / "stacks", scheduler=address) as runner:
             client = runner.client
             client.wait_for_workers(2, timeout=BOUNDED_WAIT_S)
             assert all(a.startswith("tcp://127.0.0.1:") for a in client.scheduler_info()["workers"])
+            listening = tcp_listeners(set().union(*(process_tree(proc.pid) for proc in started)))
+            assert listening and all(a.startswith("127.0.0.1:") for a in listening), listening  # no 0.0.0.0
             rows, killed = {}, None
             for i, measured in runner.stream(jobs, reduce=measure):
                 rows[runs[i].key] = {**runs[i].columns(), **measured}
