@@ -31,9 +31,10 @@ def attached_course(args):
     return build_path(args.path, {}).for_laps(args.laps) if getattr(args, "path", None) else None
 
 
-def _endpoint(args, prog: str) -> str | None:
+def _attach(args, prog: str):
+    """(the bus endpoint, the course or None) the command attaches to, or None after saying what is wrong."""
     try:
-        return check_loopback(args.zenoh)
+        return check_loopback(args.zenoh), attached_course(args)
     except ValueError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return None
@@ -51,16 +52,12 @@ def _until_stopped(done) -> None:
 
 
 def cmd_record(args) -> int:
-    if (endpoint := _endpoint(args, "quadpath record")) is None:
+    if (attached := _attach(args, "quadpath record")) is None:
         return 2
     if args.duration is not None and args.duration <= 0:
         print("quadpath record: error: --duration must be positive", file=sys.stderr)
         return 2
-    try:
-        course = attached_course(args)
-    except ValueError as exc:
-        print(f"quadpath record: error: {exc}", file=sys.stderr)
-        return 2
+    endpoint, course = attached
     sink = McapFile(args.file, {"vehicle": args.vehicle, "zenoh": endpoint})
     recording = BusRecording(sink, endpoint, args.vehicle, course)
     wall_end = None if args.wall_timeout is None else time.monotonic() + args.wall_timeout
@@ -83,13 +80,9 @@ def cmd_record(args) -> int:
 
 
 def cmd_watch(args) -> int:
-    if (endpoint := _endpoint(args, "quadpath watch")) is None:
+    if (attached := _attach(args, "quadpath watch")) is None:
         return 2
-    try:
-        course = attached_course(args)
-    except ValueError as exc:
-        print(f"quadpath watch: error: {exc}", file=sys.stderr)
-        return 2
+    endpoint, course = attached
     from tools.recording.live_view import LiveView  # foxglove-sdk, only for a live view
 
     view = LiveView(args.port)
