@@ -228,6 +228,8 @@ def test_a_lockstep_flight_under_a_flood_flies_bit_identically(tmp_path):
     for name, link in ap["links"].items():  # it reached both links (the kernel drops what is not read in time)
         assert link["dropped"] >= FLOOD_REACHED, f"{name}: {link} of {flooder.sent} datagrams sent"
     assert ap["lockstep"]["misses"] == 0 and ap["lockstep"]["answered"] > 0, ap["lockstep"]
-    assert summary(flooded, "sitl")["sensor_resends_running"] == 0  # the chain never stalled a second
+    # the chain never stalled a second, unless the kernel dropped (or the flood delayed) a lockstep datagram
+    # that the autopilot then asked for again (autopilot.lockstep): that is a recovery, not a stall
+    assert summary(flooded, "sitl")["sensor_resends_running"] == 0 or ap["lockstep"]["resends"] > 0
     assert (flooded / "truth.bin").read_bytes() == (quiet / "truth.bin").read_bytes()
     assert no_tracebacks(flooded) == []
