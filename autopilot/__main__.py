@@ -17,7 +17,7 @@ from autopilot.tlog import RecordingEndpoint, TelemetryLog
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME, load_airframe
 from quadpath_interfaces.bus import DEFAULT_ENDPOINT, DEFAULT_VEHICLE, open_session
 from quadpath_interfaces.geodesy import Home
-from quadpath_interfaces.mavlink import COMP_AUTOPILOT, LOOPBACK, UdpEndpoint, mavlink
+from quadpath_interfaces.mavlink import COMP_AUTOPILOT, LOOPBACK, SPIN_US, UdpEndpoint, mavlink
 from quadpath_interfaces.signing import read_key
 
 log = logging.getLogger("autopilot")
@@ -80,7 +80,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--vehicle", default=DEFAULT_VEHICLE, help="name in the zenoh keys")
     ap.add_argument("--zenoh-connect", action="append", default=None, help="zenoh endpoint(s) to connect to")
     ap.add_argument("--no-zenoh", action="store_true")
-    ap.add_argument("--spin-us", type=float, default=200.0,
+    ap.add_argument("--spin-us", type=float, default=SPIN_US,
                     help="poll this long without sleeping for the next HIL or lockstep message (0: sleep)")
     ap.add_argument("--signing-key", type=Path, metavar="FILE",
                     help="MAVLink 2 signing key file (40 bytes, quadpath keygen); every link then enforces "
@@ -102,6 +102,7 @@ def write_summary(path: Path, fc: FlightController) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     summary = {"ticks": fc.costs.ticks, "tick_costs": fc.costs.summary(),
                "lockstep": fc.lockstep_counts(),
+               "duplicate_sensor_sets": fc.duplicate_sensor_sets,  # copies of a set already ticked: dropped
                "links": {ln.name: {"rx": ln.endpoint.rx_messages, "dropped": ln.endpoint.rx_dropped,
                                    "signing_rejected": dict(ln.endpoint.rx_rejected),
                                    "tx_datagrams": ln.endpoint.tx_messages} for ln in fc.links},

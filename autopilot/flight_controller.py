@@ -109,6 +109,8 @@ class FlightController:
         self.time_us = 0
         self.last_tick_us: int | None = None
         self.pending_tick = None
+        self._sensor_set: list = []  # this step's ODOMETRY and HIL_GPS, held until its HIL_SENSOR says it is new
+        self.duplicate_sensor_sets = 0
         self.motor_percent = [0.0, 0.0, 0.0, 0.0]
         self.cascade_target: CascadeTarget | None = None
         self.load_percent = 0.0
@@ -290,18 +292,28 @@ class FlightController:
 
     # --- HIL ------------------------------------------------------------------------------------
     def _on_hil(self, msg) -> None:
+        """A step's sensor set ends with its HIL_SENSOR (sitl.sensors).  The simulator sends a set again
+        when our answer is late or lost, and a copy may arrive after its tick: its HIL_GPS must not
+        reach the estimator a second time (an EKF would fuse the fix twice, at the next tick).  So
+        the set's other messages wait for its HIL_SENSOR, and go with it or are dropped with it."""
         kind = msg.get_type()
-        if kind == "ODOMETRY":
-            self.estimator.on_odometry(msg)
-        elif kind == "HIL_GPS":
-            self.estimator.on_gps(msg)
+        if kind in ("ODOMETRY", "HIL_GPS"):
+            self._sensor_set.append(msg)
         elif kind == "HIL_SENSOR":
             self.sim_watch.heard(time.perf_counter())
+            held, self._sensor_set = self._sensor_set, []
             if self.last_tick_us is not None and msg.time_usec <= self.last_tick_us:
+                self.duplicate_sensor_sets += 1
                 if msg.time_usec == self.last_tick_us and self._last_actuators is not None:
                     self.hil.send(self._last_actuators)  # the simulator missed our answer
                 return
-            self.estimator.on_hil_sensor(msg)
+            estimator = self.estimator
+            for m in held:
+                if m.get_type() == "ODOMETRY":
+                    estimator.on_odometry(m)
+                else:
+                    estimator.on_gps(m)
+            estimator.on_hil_sensor(msg)
             self.pending_tick = msg
 
     def _ready_for_tick(self) -> bool:

@@ -68,6 +68,13 @@ class Answer(NamedTuple):
     last: bool = False
 
 
+def reaches_time_limit(t: float, interval_s: float, limit_s: float) -> bool:
+    """Whether the sample after one at ``t`` would fall at or past ``limit_s``.  A simulator given
+    that limit stops once its time reaches it (sitl.hil_link), so it never sends that sample: the
+    flight ends with this one's answer instead of waiting for telemetry that never comes."""
+    return t + interval_s >= limit_s - 1e-9
+
+
 @dataclass
 class Tolerances:
     settle_distance_m: float = 0.05

@@ -259,6 +259,12 @@ class UdpEndpoint:
         self.sock.close()
 
 
+#: how long a lockstep wait polls before it sleeps (µs).  The partner's turn takes 0.3–1 ms here (the
+#: guidance's samples included); a wait that spins through it costs the sender no wake-up of a
+#: sleeping process: a quiet machine flew NLGL 1.3–1.4× faster than with 200 µs (README Performance)
+SPIN_US = 2000.0
+
+
 class SocketWaiter:
     """Waits for readable sockets, first polling without sleeping for up to ``spin_s``.
 

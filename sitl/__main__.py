@@ -21,7 +21,7 @@ from quadpath_interfaces.fleet import (
     vehicle_names,
 )
 from quadpath_interfaces.geodesy import Home
-from quadpath_interfaces.mavlink import COMP_SIMULATOR, LOOPBACK, UdpEndpoint
+from quadpath_interfaces.mavlink import COMP_SIMULATOR, LOOPBACK, SPIN_US, UdpEndpoint
 from quadpath_interfaces.truth import AIR_VELOCITY_COLUMNS
 from sitl.hil_link import HilServer, RunLimits, Vehicle
 from sitl.sensor_profile import DEFAULT_PROFILE, builtin_profiles, load_sensor_profile
@@ -78,7 +78,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--zenoh-connect", action="append", default=[], help="zenoh endpoints to connect to")
     ap.add_argument("--no-zenoh", action="store_true", help="no truth stream or simulation control")
     ap.add_argument("--truth-every", type=int, default=1, help="publish truth every N HIL steps")
-    ap.add_argument("--spin-us", type=float, default=200.0,
+    ap.add_argument("--spin-us", type=float, default=SPIN_US,
                     help="poll this long without sleeping for each actuator reply (0: always sleep)")
     ap.add_argument("--log-level", default="INFO")
     args = ap.parse_args(argv)

@@ -69,7 +69,11 @@ def test_same_seed_gives_bit_identical_truth_logs(tmp_path):
     assert signed["signing"] and signed["links"]["api"]["rx"] > 1000  # the guidance's signed answers, all taken
     assert signed["links"]["api"]["signing_rejected"] == {"unsigned": 0, "bad_signature": 0, "replay": 0}
     # another seed, other rows from the first one on (its wind): 15 simulated s show it
-    fly(replace(cfg, seed=12, max_sim_time_s=15.0), tmp_path / "other")
+    capped = fly(replace(cfg, seed=12, max_sim_time_s=15.0), tmp_path / "other")
+    # the guidance knows the simulator stops at the limit: its last answer leaves lockstep (no wait for
+    # telemetry that never comes) and the record says why the flight ended
+    assert not capped["completed"] and capped["failure"].endswith("simulated time limit 15.0 s")
+    assert capped["guidance_exit_code"] == 1
     other = TruthLog.read(tmp_path / "other" / "truth.bin").data
     same = TruthLog.read(tmp_path / "run0" / "truth.bin").data
     assert len(other) > 3000 and other.dtype == same.dtype

@@ -5,7 +5,9 @@ UDP may lose a datagram (a starved reader's socket overflows under a flood: test
 saw it on a loaded machine), and before the lockstep sent its samples again a single lost answer left
 the autopilot and the guidance waiting for each other until the autopilot dropped its client.  Here
 a proxy between them drops and doubles chosen samples and answers, and the flight must fly the truth
-log of the same flight on a clean link, byte for byte."""
+log of the same flight on a clean link, byte for byte.  On the HIL link, a sensor set the simulator
+sends again may arrive after its tick: the autopilot must drop it whole (an EKF would fuse its GPS fix
+twice)."""
 
 from __future__ import annotations
 
@@ -35,25 +37,59 @@ def carries(datagram: bytes, ids: set[int]) -> bool:
     return any(frame_message_id(f) in ids for f in frames)
 
 
-class LossyProxy(threading.Thread):
-    """Sits on the API link: the guidance sends to ``guidance_side``; what it forwards to the autopilot
-    leaves from ``autopilot_side``, which the autopilot takes as its partner and answers (it latches the
-    first sender, as PX4 does), and that goes on to the guidance.  Lockstep samples (ODOMETRY) and
-    answers (setpoints) are counted, and every Nth of each is dropped or sent twice."""
+class LinkProxy(threading.Thread):
+    """A program between two processes on one link: what ``near`` (the side started behind the proxy)
+    sends to ``port`` leaves from the proxy's far socket to ``far`` (which takes the proxy as its
+    partner, as PX4 latches the first sender), and what comes back goes on to ``near``.  Subclasses
+    choose what to forward (``from_near``, ``from_far``)."""
+
+    def __init__(self, far_port: int):
+        super().__init__(daemon=True)
+        self.far = (LOOPBACK, far_port)
+        self.near: tuple[str, int] | None = None
+        self.near_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.far_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for sock in (self.near_side, self.far_side):
+            sock.bind((LOOPBACK, 0))
+        self.port = self.near_side.getsockname()[1]
+        self.done = threading.Event()
+
+    def from_near(self, data: bytes) -> None:
+        self.far_side.sendto(data, self.far)
+
+    def from_far(self, data: bytes) -> None:
+        self.near_side.sendto(data, self.near)
+
+    def run(self) -> None:
+        socks = [self.near_side, self.far_side]
+        while not self.done.is_set():
+            for sock in select.select(socks, [], [], 0.1)[0]:
+                try:
+                    data, addr = sock.recvfrom(65535)
+                except OSError:
+                    continue
+                if sock is self.near_side:
+                    self.near = addr
+                    self.from_near(data)
+                elif self.near is not None:
+                    self.from_far(data)
+
+    def stop(self) -> None:
+        self.done.set()
+        self.join(5.0)
+        for sock in (self.near_side, self.far_side):
+            sock.close()
+
+
+class LossyProxy(LinkProxy):
+    """On the API link, the guidance behind it: lockstep samples (ODOMETRY) and answers (setpoints)
+    are counted, and every Nth of each is dropped or sent twice."""
 
     def __init__(self, autopilot_port: int):
-        super().__init__(daemon=True)
-        self.autopilot = (LOOPBACK, autopilot_port)
-        self.guidance: tuple[str, int] | None = None
-        self.guidance_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.autopilot_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        for sock in (self.guidance_side, self.autopilot_side):
-            sock.bind((LOOPBACK, 0))
-        self.port = self.guidance_side.getsockname()[1]
+        super().__init__(autopilot_port)
         self.counts = dict.fromkeys(("samples", "answers"), 0)
         self.dropped = dict.fromkeys(("samples", "answers"), 0)
         self.doubled = dict.fromkeys(("samples", "answers"), 0)
-        self.done = threading.Event()
 
     def _forward(self, data: bytes, out: socket.socket, to, kind: str | None, drop: int, double: int) -> None:
         copies = 1
@@ -69,27 +105,13 @@ class LossyProxy(threading.Thread):
         for _ in range(copies):
             out.sendto(data, to)
 
-    def run(self) -> None:
-        socks = [self.guidance_side, self.autopilot_side]
-        while not self.done.is_set():
-            for sock in select.select(socks, [], [], 0.1)[0]:
-                try:
-                    data, addr = sock.recvfrom(65535)
-                except OSError:
-                    continue
-                if sock is self.guidance_side:
-                    self.guidance = addr
-                    kind = "answers" if carries(data, ANSWERS) else None
-                    self._forward(data, self.autopilot_side, self.autopilot, kind, DROP_ANSWER, DOUBLE_ANSWER)
-                elif self.guidance is not None:
-                    kind = "samples" if carries(data, {M.MAVLINK_MSG_ID_ODOMETRY}) else None
-                    self._forward(data, self.guidance_side, self.guidance, kind, DROP_SAMPLE, DOUBLE_SAMPLE)
+    def from_near(self, data: bytes) -> None:
+        kind = "answers" if carries(data, ANSWERS) else None
+        self._forward(data, self.far_side, self.far, kind, DROP_ANSWER, DOUBLE_ANSWER)
 
-    def stop(self) -> None:
-        self.done.set()
-        self.join(5.0)
-        for sock in (self.guidance_side, self.autopilot_side):
-            sock.close()
+    def from_far(self, data: bytes) -> None:
+        kind = "samples" if carries(data, {M.MAVLINK_MSG_ID_ODOMETRY}) else None
+        self._forward(data, self.near_side, self.near, kind, DROP_SAMPLE, DOUBLE_SAMPLE)
 
 
 @pytest.mark.timeout(400)  # two short flights
@@ -130,3 +152,64 @@ def test_lost_and_doubled_samples_and_answers_fly_the_same_flight(tmp_path, monk
     answered_again = (lossy_dir / "guidance.log").read_text().count("came again: answered again")
     assert answered_again >= proxy.dropped["answers"] + proxy.doubled["samples"]
     assert (lossy_dir / "truth.bin").read_bytes() == (tmp_path / "clean" / "truth.bin").read_bytes()
+
+
+class SensorSetEcho(LinkProxy):
+    """On the HIL link, the autopilot behind it: every Nth sensor set carrying a HIL_GPS is delivered
+    a second time *after* its tick, just before the autopilot's answer goes on to the simulator (which
+    sends the next set only then).  That is the copy a simulator sends again when an answer is late,
+    arriving once it was answered."""
+
+    def __init__(self, simulator_port: int, every: int):
+        super().__init__(simulator_port)
+        self.every = every
+        self.gps_sets = self.echoed = 0
+        self._copy: bytes | None = None
+
+    def from_near(self, data: bytes) -> None:
+        if self._copy is not None and carries(data, {M.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS}):
+            self.near_side.sendto(self._copy, self.near)  # the copy, after its tick
+            self._copy = None
+            self.echoed += 1
+        super().from_near(data)
+
+    def from_far(self, data: bytes) -> None:
+        if carries(data, {M.MAVLINK_MSG_ID_HIL_GPS}):
+            self.gps_sets += 1
+            if self.gps_sets % self.every == 0:
+                self._copy = data
+        super().from_far(data)
+
+
+@pytest.mark.timeout(300)
+def test_a_sensor_set_that_comes_again_after_its_tick_is_not_fused_twice(tmp_path, monkeypatch):
+    """On the EKF every GPS fix counts: a copy of a set taken again would fuse its fix twice, at the
+    next tick, and the flight would depend on when the simulator sent it again (wall time)."""
+    ekf = FlightConfig(follower="nlgl", laps=0.05, sensors="px4-sitl", estimator="ekf", gcs_streams=False,
+                       max_sim_time_s=12.0)
+    fly(ekf, tmp_path / "clean")
+    echoes: list[SensorSetEcho] = []
+
+    class StackWithAnEchoingSimulatorLink(Stack):
+        def start(self, name: str, module: str, args: list[str]):
+            if module == "autopilot":
+                at = args.index("--sim-port") + 1
+                echo = SensorSetEcho(int(args[at]), every=7)
+                echo.start()
+                echoes.append(echo)
+                args = [*args[:at], str(echo.port), *args[at + 1:]]
+            return super().start(name, module, args)
+
+    monkeypatch.setattr(flight, "Stack", StackWithAnEchoingSimulatorLink)
+    try:
+        fly(ekf, tmp_path / "echoed")
+    finally:
+        for echo in echoes:
+            echo.stop()
+    (echo,) = echoes
+    assert echo.gps_sets > 50 and echo.echoed >= 8, (echo.gps_sets, echo.echoed)
+    summary = json.loads((tmp_path / "echoed" / "autopilot.json").read_text())
+    assert summary["duplicate_sensor_sets"] == echo.echoed  # each copy recognised and dropped whole
+    assert (tmp_path / "echoed" / "truth.bin").read_bytes() == (tmp_path / "clean" / "truth.bin").read_bytes()
+    clean = json.loads((tmp_path / "clean" / "autopilot.json").read_text())
+    assert clean["duplicate_sensor_sets"] == 0

@@ -18,6 +18,7 @@ from quadpath_interfaces.bus import guidance_status_key, open_session
 from quadpath_interfaces.fleet import DEFAULT_SPACING_M, row_bearing, vehicle_file, vehicle_names
 from quadpath_interfaces.frames import flip, flip_yaw
 from quadpath_interfaces.geodesy import Home
+from quadpath_interfaces.mavlink import SPIN_US
 from quadpath_interfaces.signing import load_key_file
 from sitl.sensor_profile import load_sensor_profile
 from sitl.wind import make_wind
@@ -59,7 +60,7 @@ class FlightConfig:
     follower_set: dict = field(default_factory=dict)  # follower parameter / variant overrides
     path_set: dict = field(default_factory=dict)  # path parameters
     gcs_streams: bool = True
-    spin_us: float = 200.0  # lockstep waits poll this long before sleeping (sitl, autopilot)
+    spin_us: float = SPIN_US  # lockstep waits poll this long before sleeping (sitl, autopilot)
     mission: str | None = None  # mission file, uploaded over the GCS link before the guidance starts
     max_sim_time_s: float | None = None  # default: from the course's length
     wall_timeout_s: float | None = None
