@@ -27,8 +27,15 @@ class Estimate(NamedTuple):
 
 
 class GroundTruthEstimator:
-    def __init__(self, gravity: float = 9.81):
+    """The simulator's ground truth: ODOMETRY for the state; the specific force (the velocity loops'
+    D signal) from the accelerometer, or with ``accel_from_truth`` from HIL_STATE_QUATERNION, whose
+    mG are the truth whatever the sensor profile (a noisy accelerometer's turn-on bias would
+    otherwise hold the vehicle off its setpoint: the truth estimator on px4-sitl sensors never
+    settled)."""
+
+    def __init__(self, gravity: float = 9.81, accel_from_truth: bool = False):
         self.gravity = gravity
+        self.accel_from_truth = accel_from_truth
         self._odometry = None
         self._accel = (0.0, 0.0, -gravity)
         self.estimate: Estimate | None = None
@@ -44,7 +51,13 @@ class GroundTruthEstimator:
         self._accel = (xacc, yacc, zacc)
 
     def on_hil_sensor(self, msg) -> None:
-        self.on_accel(msg.xacc, msg.yacc, msg.zacc)
+        if not self.accel_from_truth:
+            self.on_accel(msg.xacc, msg.yacc, msg.zacc)
+
+    def on_ground_truth(self, msg) -> None:
+        """HIL_STATE_QUATERNION: its specific force, mG body FRD."""
+        if self.accel_from_truth:
+            self.on_accel(msg.xacc * MG, msg.yacc * MG, msg.zacc * MG)
 
     def on_gps(self, msg) -> None:
         """Ground truth needs no GPS."""
@@ -135,6 +148,8 @@ class EkfEstimator:
     """The EKF on the simulator's HIL_SENSOR (IMU every tick; baro and mag when their
     ``fields_updated`` bits say fresh) and HIL_GPS (a 3D fix through the home's projection)."""
 
+    accel_from_truth = False  # its acceleration is the accelerometer's, always
+
     def __init__(self, params, home: Home, gravity: float = 9.81):
         self.params = params
         self.home = home
@@ -154,6 +169,9 @@ class EkfEstimator:
 
     def on_odometry(self, msg) -> None:
         """Ground truth is not the EKF's to see."""
+
+    def on_ground_truth(self, msg) -> None:
+        """Nor HIL_STATE_QUATERNION."""
 
     def on_hil_sensor(self, msg) -> None:
         self._sensor = msg
@@ -235,10 +253,11 @@ def _within(now_us: int, window_us: float):
 
 
 TRUTH, EKF = 0, 1  # QP_EST values
+MG = 9.80665e-3  # m/s² per mG (HIL_STATE_QUATERNION's accelerations; sitl.sensors sends them so)
 
 
 def make_estimator(params, home: Home, gravity: float):
     """The estimator QP_EST names (read at boot)."""
     if int(params["QP_EST"]) == EKF:
         return EkfEstimator(params, home, gravity)
-    return GroundTruthEstimator(gravity)
+    return GroundTruthEstimator(gravity, accel_from_truth=int(params["QP_EST_ACC"]) == 1)

@@ -58,6 +58,8 @@ STALLED_HEARTBEAT_S = 1.0  # wall seconds without a tick before heartbeats go ou
 #: Datagrams read per link between two looks at the simulator: a flood on a link delays the next
 #: control tick by at most this many messages (the kernel drops what does not fit its buffer).
 LINK_DATAGRAMS_PER_PASS = 8
+#: a step's HIL messages that wait for its HIL_SENSOR (the set's last): applied with it, or dropped with it
+HELD_WITH_THE_SET = ("ODOMETRY", "HIL_GPS", "HIL_STATE_QUATERNION")
 #: what the loop's wall time is spent on: waiting for the simulator's sensors and for the lockstep
 #: client's answer, reading, the control law, the lockstep sample, the actuator message, telemetry
 #: and everything slow (status, mission protocol, wall-clock heartbeats)
@@ -297,7 +299,7 @@ class FlightController:
         reach the estimator a second time (an EKF would fuse the fix twice, at the next tick).  So
         the set's other messages wait for its HIL_SENSOR, and go with it or are dropped with it."""
         kind = msg.get_type()
-        if kind in ("ODOMETRY", "HIL_GPS"):
+        if kind in HELD_WITH_THE_SET:
             self._sensor_set.append(msg)
         elif kind == "HIL_SENSOR":
             self.sim_watch.heard(time.perf_counter())
@@ -309,10 +311,13 @@ class FlightController:
                 return
             estimator = self.estimator
             for m in held:
-                if m.get_type() == "ODOMETRY":
+                kind = m.get_type()
+                if kind == "ODOMETRY":
                     estimator.on_odometry(m)
-                else:
+                elif kind == "HIL_GPS":
                     estimator.on_gps(m)
+                else:
+                    estimator.on_ground_truth(m)
             estimator.on_hil_sensor(msg)
             self.pending_tick = msg
 
@@ -427,8 +432,7 @@ class FlightController:
 
     def run(self) -> None:
         self._heartbeat_to_sim()
-        if self.ground_truth_hz >= 0:
-            interval = -1 if self.ground_truth_hz == 0 else 1e6 / self.ground_truth_hz
+        if (interval := self._ground_truth_interval_us()) is not None:
             self.hil.send(M.MAVLink_command_long_message(1, COMP_SIMULATOR, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
                                                          M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, interval,
                                                          0, 0, 0, 0, 0))
@@ -453,6 +457,14 @@ class FlightController:
             self.mission_transfer.poll()
             self._watch_simulator()
             costs.mark("status")
+
+    def _ground_truth_interval_us(self) -> float | None:
+        """The HIL_STATE_QUATERNION interval to ask the simulator for (-1: none), None: its default."""
+        if self.estimator.accel_from_truth:
+            return HIL_PERIOD_US  # the estimate's D signal: every step
+        if self.ground_truth_hz < 0:
+            return None
+        return -1 if self.ground_truth_hz == 0 else 1e6 / self.ground_truth_hz
 
     def _watch_simulator(self) -> None:
         """While simulated time stands still, heartbeats (and SYS_STATUS where it streams) keep the

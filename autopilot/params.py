@@ -144,6 +144,10 @@ def estimator_params() -> list[ParamSpec]:
     """The estimator choice and the EKF's noise, gates, delay and convergence (autopilot.estimator)."""
     return [
         ParamSpec("QP_EST", 0.0, INT32, 0, 1, "estimator, read at boot: 0 ground truth (ODOMETRY), 1 the onboard EKF"),
+        ParamSpec("QP_EST_ACC", 0.0, INT32, 0, 1,
+                  "ground truth's acceleration (the velocity loops' D signal), read at boot: 0 the accelerometer "
+                  "(HIL_SENSOR, exact on ideal sensors), 1 the simulator's ground truth (HIL_STATE_QUATERNION, "
+                  "then asked for every HIL step)"),
         ParamSpec("EKF2_PREDICT_US", 10000.0, INT32, 1000, 20000,
                   "µs between covariance predictions (the state is propagated at every IMU sample)"),
         ParamSpec("EKF2_GYR_NOISE", 0.015, minimum=0.0001, maximum=0.1, doc="rate gyro noise, rad/s"),

@@ -69,6 +69,20 @@ def test_qp_est_chooses_the_estimator():
     assert GroundTruthEstimator().status is None  # nothing to tell: no ESTIMATOR_STATUS, no AHRS bit
 
 
+def test_ground_truth_takes_the_specific_force_from_the_accelerometer_or_from_the_truth():
+    """QP_EST_ACC 0: HIL_SENSOR's accelerometer; 1: HIL_STATE_QUATERNION's mG (1000 mG = 9.80665 m/s²)."""
+    sensor = M.MAVLink_hil_sensor_message(0, 0.5, -0.25, -9.5, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0x3F)
+    truth = M.MAVLink_hil_state_quaternion_message(0, [1, 0, 0, 0], 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 100, -50, -1000)
+    odometry = M.MAVLink_odometry_message(0, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD, 0, 0, -1, [1, 0, 0, 0],
+                                          0, 0, 0, 0, 0, 0, [math.nan] * 21, [math.nan] * 21, 0, 0, 100)
+    for qp_est_acc, expected in ((0, (0.5, -0.25, -9.5)), (1, (0.980665, -0.4903325, -9.80665))):
+        estimator = make_estimator(params(QP_EST_ACC=qp_est_acc), HOME, 9.81)
+        for msg in (odometry, truth, sensor):
+            {"ODOMETRY": estimator.on_odometry, "HIL_STATE_QUATERNION": estimator.on_ground_truth,
+             "HIL_SENSOR": estimator.on_hil_sensor}[msg.get_type()](msg)
+        assert estimator.update(0.0).acceleration_frd == pytest.approx(expected, rel=1e-12)
+
+
 def test_the_ekf_aligns_at_rest_converges_and_then_allows_arming():
     store = params(QP_EST=1)
     ekf, vehicle = EkfEstimator(store, HOME, 9.81), RestingVehicle()

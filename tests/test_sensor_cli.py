@@ -5,7 +5,7 @@ import pytest
 
 from sitl.__main__ import main as sitl_main
 from tools.cli import build_parser, main
-from tools.flight import estimator_params
+from tools.flight import estimate_params, estimator_params
 
 
 @pytest.mark.parametrize("argv", [
@@ -43,3 +43,9 @@ def test_the_launcher_tells_the_ekf_the_profiles_declination_and_gps_delay():
     (0.21, 0, 0.43) G due north (0°) and an undelayed GPS."""
     assert estimator_params("px4-sitl") == ["--param", "EKF2_MAG_DECL=3.3", "--param", "EKF2_GPS_DELAY=120"]
     assert estimator_params("ideal") == ["--param", "EKF2_MAG_DECL=0", "--param", "EKF2_GPS_DELAY=0"]
+
+
+def test_ground_truth_takes_its_acceleration_from_the_truth_when_the_accelerometer_is_not_exact():
+    assert estimate_params("truth", "ideal") == []  # exact already: the paper's flights unchanged
+    assert estimate_params("truth", "px4-sitl") == ["--param", "QP_EST_ACC=1"]
+    assert estimate_params("ekf", "px4-sitl") == ["--param", "QP_EST=1", *estimator_params("px4-sitl")]

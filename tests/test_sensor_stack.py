@@ -12,7 +12,6 @@ import pytest
 from quadpath_interfaces.bus import open_session, query_json, sim_key
 from quadpath_interfaces.mavlink import LOOPBACK, UdpEndpoint, mavlink
 from quadpath_interfaces.truth import TruthLog
-from sitl.sensor_profile import PROFILE_DIR
 from tools.flight import FlightConfig, fly
 from tools.launch import Stack
 
@@ -112,23 +111,19 @@ def test_the_gps_op_drops_and_restores_hil_gps(run_dir):
     assert (header["name"], header["seed"], header["gps"]["delay_s"]) == ("px4-sitl", 4, 0.12)
 
 
-def test_a_short_flight_on_noisy_sensors(run_dir):
-    """px4-sitl's noise with the accelerometer bias taken out: the truth estimator flies on ground-truth
-    ODOMETRY, but its velocity loop's D term reads HIL_SENSOR's accelerometer, and a bias b shifts its
-    hold by QP_VEL_KD/(QP_VEL_KP·QP_POS_KP)·b (0.31 s²·b: ~6 cm at px4-sitl's σ), beyond the guidance's
-    5 cm settle tolerance.  Removing that bias is the EKF's job."""
-    text = (PROFILE_DIR / "px4-sitl.toml").read_text()
-    for old, new in (('name = "px4-sitl"', 'name = "px4-sitl-unbiased"'),
-                     ("turn_on_bias_sigma = 0.196", "turn_on_bias_sigma = 0.0"),
-                     ("random_walk = 0.006 ", "random_walk = 0.0 ")):
-        assert old in text
-        text = text.replace(old, new)
-    profile = run_dir / "unbiased.toml"
-    profile.write_text(text)
-    metrics = fly(FlightConfig(follower="nlgl", path="helix", laps=0.3, sensors=str(profile), seed=3),
-                  run_dir / "flight")
-    assert metrics["completed"], metrics.get("failure")
-    sensors = metrics["sensors"]
-    assert (sensors["name"], sensors["seed"]) == ("px4-sitl-unbiased", 3)
-    assert sensors["gyroscope"]["noise_density"] == 1.8665e-4 and sensors["accelerometer"]["random_walk"] == 0.0
-    assert metrics["laps"][0]["mean_distance_m"] < 0.1
+def test_ground_truth_flies_noisy_sensors_as_it_flies_ideal_ones(run_dir):
+    """The truth estimator flies on ground-truth ODOMETRY, and with an accelerometer that is not exact
+    the launcher has it take the velocity loops' D signal from the simulator's truth too (QP_EST_ACC 1:
+    HIL_STATE_QUATERNION every step).  From HIL_SENSOR, px4-sitl's turn-on bias b would shift the hold
+    by QP_VEL_KD/(QP_VEL_KP·QP_POS_KP)·b (0.31 s²·b: ~6 cm at its σ), beyond the guidance's 5 cm
+    settle tolerance: seed 1 failed "did not settle".  Now the noisy flight is the ideal one but for
+    HIL_STATE_QUATERNION's 1 mG resolution."""
+    noisy = fly(FlightConfig(follower="nlgl", path="helix", laps=0.2, sensors="px4-sitl", seed=1),
+                run_dir / "noisy")
+    assert noisy["completed"], noisy.get("failure")
+    sensors = noisy["sensors"]
+    assert (sensors["name"], sensors["seed"]) == ("px4-sitl", 1)
+    assert sensors["accelerometer"]["turn_on_bias_sigma"] == 0.196
+    ideal = fly(FlightConfig(follower="nlgl", path="helix", laps=0.2, seed=1), run_dir / "ideal")
+    assert noisy["laps"][0]["mean_distance_m"] == pytest.approx(ideal["laps"][0]["mean_distance_m"], abs=1e-3)
+    assert noisy["laps"][0]["lap_time_s"] == pytest.approx(ideal["laps"][0]["lap_time_s"], abs=0.05)

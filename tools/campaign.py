@@ -36,6 +36,7 @@ from quadpath_interfaces.bus import (
 )
 from quadpath_interfaces.flight_record import FlightRecord
 from quadpath_interfaces.truth import TruthLog
+from tools.flight import estimate_params
 from tools.launch import Stack
 from tools.metrics import Track
 
@@ -132,7 +133,8 @@ class CampaignStack:
             s.start_sitl("--spawn", "0,0,0", "--airframe", self.airframe, "--truth-every", str(TRUTH_STREAM_EVERY),
                          "--sensors", self.sensors)
             s.start_autopilot("--airframe", self.airframe, "--lockstep-wait-client", "60",
-                              "--param", f"QP_LINK_LAT_MS={self.latency_ms}", "--gcs-streams", "heartbeat")
+                              "--param", f"QP_LINK_LAT_MS={self.latency_ms}", "--gcs-streams", "heartbeat",
+                              *estimate_params("truth", self.sensors))
             s.start_guidance("--serve", "--airframe", self.airframe)
             self.session = open_session(connect=[s.ports.zenoh_endpoint])
             self._wait_for_guidance()

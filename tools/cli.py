@@ -19,7 +19,7 @@ from quadpath_interfaces.fleet import DEFAULT_SPACING_M, check_spacing, system_i
 from quadpath_interfaces.signing import SigningKey, load_key_file, write_key
 from sitl.sensor_profile import load_sensor_profile
 from sitl.wind import WIND_SPELLINGS, check_wind_spec
-from tools.flight import ESTIMATORS, FlightConfig, estimator_params, fly, progress_text
+from tools.flight import ESTIMATORS, FlightConfig, estimate_params, fly, progress_text
 from tools.formatting import number
 from tools.launch import Stack, StackPorts
 from tools.loop_response import DEFAULT_AMPLITUDE_M, DEFAULT_OMEGAS
@@ -677,9 +677,7 @@ def cmd_up(args) -> int:
     with Stack(args.out, ports, names=names, spacing_m=args.spacing) as stack:
         stack.start_sitl("--spawn", args.spawn, "--wind", args.wind, "--seed", str(args.seed),
                          "--sensors", sensors, "--airframe", args.airframe, *mode)
-        extra = []
-        if args.estimator != "truth":  # before --param: a user's own EKF2_* values win
-            extra += ["--param", f"QP_EST={ESTIMATORS.index(args.estimator)}", *estimator_params(sensors)]
+        extra = estimate_params(args.estimator, sensors)  # before --param: a user's own EKF2_* values win
         extra += [a for p in args.param for a in ("--param", p)] + ["--battery-charge", str(args.battery_charge)]
         if args.signing_key is not None:
             extra += ["--signing-key", str(args.signing_key.resolve())]

@@ -155,8 +155,7 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
             ap_args += ["--battery-charge", str(cfg.battery_charge)]
         if mcap is not None:  # the recording's API link: what the guidance asked and was told, frame by frame
             ap_args += ["--tlog-api", str(run_dir / API_TLOG)]
-        if cfg.estimator != "truth":
-            ap_args += ["--param", f"QP_EST={ESTIMATORS.index(cfg.estimator)}", *estimator_params(cfg.sensors)]
+        ap_args += estimate_params(cfg.estimator, cfg.sensors)
         for i in range(len(names)):
             own = ["--tlog", str(gcs_tlog[i]), "--summary", str(ap_summary[i])]
             if cfg.estimator != "truth":
@@ -293,6 +292,17 @@ def progress_text(status: dict) -> str:
 
 def print_progress(status: dict) -> None:
     print(progress_text(status), file=sys.stderr, flush=True)
+
+
+def estimate_params(estimator: str, sensors: str) -> list[str]:
+    """The autopilot's ``--param`` arguments for an estimator on a sensor profile: QP_EST, and for
+    the EKF what it knows of its sensors (``estimator_params``).  Ground truth takes its acceleration
+    from the simulator's truth as well when the accelerometer is not exact (QP_EST_ACC 1): the
+    accelerometer's bias would otherwise reach the velocity loops' D signal."""
+    if estimator != "truth":
+        return ["--param", f"QP_EST={ESTIMATORS.index(estimator)}", *estimator_params(sensors)]
+    a = load_sensor_profile(sensors).accelerometer
+    return ["--param", "QP_EST_ACC=1"] if a.noise_density or a.random_walk or a.turn_on_bias_sigma else []
 
 
 def estimator_params(sensors: str) -> list[str]:
