@@ -104,3 +104,22 @@ def test_a_step_function_in_the_background_and_sim_time_waits(quadpath_stack):
     m = stack.metrics(flown["record"])
     assert m["completed"], m["failure"]
     assert m["follower"] == "step" and m["max_distance_m"] < 0.3
+
+
+def test_a_stack_that_senses_like_a_vehicle(quadpath_stack):
+    """px4-sitl's noisy sensors and the autopilot's EKF, as a user asks for them: a ground station
+    hears the EKF's ESTIMATOR_STATUS, and the truth log names the profile and the seed of its noise."""
+    from pymavlink import mavutil
+
+    with pytest.raises(ValueError, match="estimator must be one of truth, ekf"):
+        quadpath_stack(estimator="kalman")  # refused before anything starts
+    stack = quadpath_stack(sensors="px4-sitl", estimator="ekf", seed=4, lockstep=False, speed=2.0)
+    gcs = mavutil.mavlink_connection(stack.gcs_pymavlink, source_system=255)
+    try:
+        status = gcs.recv_match(type="ESTIMATOR_STATUS", blocking=True, timeout=30)
+    finally:
+        gcs.close()
+    assert status is not None and status.get_srcSystem() == 1  # only an EKF sends it
+    stack.wait_sim(1.0)
+    sensors = stack.truth_log().header["sensors"]
+    assert (sensors["name"], sensors["seed"]) == ("px4-sitl", 4)

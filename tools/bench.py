@@ -32,6 +32,7 @@ from quadpath_interfaces.truth import TruthLog
 from sitl.dynamics import Quadrotor
 from sitl.simulation import InitialState, Simulation
 from sitl.wind import make_wind
+from tools.campaign import on_run_clock
 from tools.flight import FlightConfig, fly
 
 if TYPE_CHECKING:
@@ -240,11 +241,15 @@ class Replay:
 
     @classmethod
     def of(cls, outcome: RunOutcome, i0: int, i1: int) -> Replay:
-        """Samples [i0, i1) of the track, from its truth log, at the follower's own rate."""
+        """Samples [i0, i1) of the track, from its truth log, at the follower's own rate.  A run on a
+        warm stack logs the stack's time (the second run starts where the first ended); its track is
+        on the run's own clock (from its reset), so the log is read on that clock too."""
         job, record = outcome.job, outcome.record
-        truth = TruthLog.read(job.run_dir / "truth.bin")
+        truth, _ = on_run_clock(TruthLog.read(job.run_dir / "truth.bin"), record)
         t_lo, t_hi = outcome.track.t[i0], outcome.track.t[i1 - 1]
         rows = np.nonzero((truth["t"] >= t_lo - 1e-9) & (truth["t"] <= t_hi + 1e-9))[0]
+        if not len(rows):
+            raise ValueError(f"{job.follower}: no truth rows within the track's [{t_lo:g}, {t_hi:g}] s")
         sample_period = float(np.median(np.diff(truth["t"])))
         stride = max(1, round(1.0 / (record.rate_hz * sample_period)))
         c = {k: truth[k] for k in ("t", "north", "east", "down", "u", "v", "w", "p", "q", "r", "roll", "pitch", "yaw")}

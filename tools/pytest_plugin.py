@@ -18,8 +18,8 @@ The factory
 ``quadpath_stack(airframe="table5", wind="none", seed=0, spawn=(0, 0, 0), spawn_yaw_deg=0.0,
 lockstep=True, speed=1.0, latency_ms=0.0, params=None, battery_charge=1.0, gcs_streams="default",
 wait_client_s=60.0, max_sim_time_s=None, truth_every=5, wall_factor=None, signing_key=None,
-run_dir=None)`` starts ``python -m sitl`` and ``python -m autopilot`` on free 127.0.0.1 ports
-(``tools.launch.Stack``) and returns a ``StackHandle``.
+sensors="ideal", estimator="truth", run_dir=None)`` starts ``python -m sitl`` and ``python -m autopilot``
+on free 127.0.0.1 ports (``tools.launch.Stack``) and returns a ``StackHandle``.
 
 * ``spawn`` is north, east, down in metres (MAVLink NED) and ``spawn_yaw_deg`` the NED yaw: put the
   vehicle on the ground below your path's start, facing along it.
@@ -30,6 +30,10 @@ run_dir=None)`` starts ``python -m sitl`` and ``python -m autopilot`` on free 12
 * ``latency_ms``: the lockstep link latency (autopilot parameter ``QP_LINK_LAT_MS``); ``params``: other
   autopilot parameters at boot, ``{"COM_OF_LOSS_T": 2.0}``; ``battery_charge``: the pack's charge at
   start, 0..1 (just above ``BAT_CRIT_THR``, say, to meet the battery failsafe within seconds).
+* ``sensors``: the simulator's sensor profile (``ideal``, ``px4-sitl`` or a ``.toml`` file: README,
+  *Realistic sensing*), its noise seeded from ``seed``; ``estimator``: what the autopilot flies on,
+  ``truth`` (ground truth) or ``ekf`` (its EKF on those sensors), set up as ``quadpath fly`` does
+  (``tools.flight.estimate_params``: the profile's GPS delay and declination for the EKF).
 * ``signing_key``: a MAVLink 2 signing key file for the autopilot (``--signing-key``; it need not
   exist yet); pass the same file to ``LockstepClient(..., signing_key=FILE)`` or sign your pymavlink
   connection with ``quadpath_interfaces.signing.setup_pymavlink_signing``.
@@ -367,14 +371,20 @@ def start_stack(run_dir: Path, *, airframe: str | None = None, wind: str = "none
                 params: dict[str, float] | None = None, battery_charge: float = 1.0, gcs_streams: str = "default",
                 wait_client_s: float = 60.0,
                 max_sim_time_s: float | None = None, truth_every: int = 5, wall_factor: float | None = None,
-                signing_key: str | Path | None = None, log_level: str = "INFO") -> StackHandle:
+                signing_key: str | Path | None = None, sensors: str = "ideal", estimator: str = "truth",
+                log_level: str = "INFO") -> StackHandle:
     """sitl + autopilot on free ports, their logs and truth log in ``run_dir`` (module docstring)."""
     from quadpath_interfaces.airframe import DEFAULT_AIRFRAME
     from quadpath_interfaces.bus import open_session
+    from sitl.sensor_profile import load_sensor_profile
     from sitl.wind import check_wind_spec
+    from tools.flight import ESTIMATORS, estimate_params
     from tools.launch import Stack
 
     check_wind_spec(wind)  # ValueError naming the spellings (none, paper, constant:N,E[,D], dryden[:W20[,HEADING]])
+    load_sensor_profile(sensors)  # ValueError naming what is wrong with it
+    if estimator not in ESTIMATORS:
+        raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)}, not {estimator!r}")
     if not speed > 0:
         raise ValueError("speed must be positive")
     if gcs_streams not in ("default", "heartbeat"):
@@ -392,9 +402,10 @@ def start_stack(run_dir: Path, *, airframe: str | None = None, wind: str = "none
         sitl = stack.start_sitl("--spawn", f"{north},{east},{down}", "--spawn-yaw-deg", str(spawn_yaw_deg),
                                 "--airframe", airframe, "--wind", wind, "--seed", str(int(seed)),
                                 "--truth-log", str(run_dir / "truth.bin"), "--summary", str(run_dir / "sitl.json"),
-                                "--truth-every", str(int(truth_every)), *limits, *mode)
+                                "--truth-every", str(int(truth_every)), "--sensors", str(sensors), *limits, *mode)
         ap_args = ["--airframe", airframe, "--param", f"QP_LINK_LAT_MS={latency_ms}", "--tlog",
-                   str(run_dir / "gcs.tlog"), "--gcs-streams", gcs_streams, "--battery-charge", str(battery_charge)]
+                   str(run_dir / "gcs.tlog"), "--gcs-streams", gcs_streams, "--battery-charge", str(battery_charge),
+                   *estimate_params(estimator, str(sensors))]  # before the user's own params: theirs win
         for name, value in (params or {}).items():
             ap_args += ["--param", f"{name}={value}"]
         if lockstep:
