@@ -111,7 +111,7 @@ class FlightController:
         self.time_us = 0
         self.last_tick_us: int | None = None
         self.pending_tick = None
-        self._sensor_set: list = []  # this step's ODOMETRY and HIL_GPS, held until its HIL_SENSOR says it is new
+        self._sensor_set: list = []  # this step's HELD_WITH_THE_SET messages, until its HIL_SENSOR says it is new
         self.duplicate_sensor_sets = 0
         self.motor_percent = [0.0, 0.0, 0.0, 0.0]
         self.cascade_target: CascadeTarget | None = None
