@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from guidance.flight_plan import Answer, PathFlight, Phase, Tolerances, flight_record, reaches_time_limit
+from guidance.flight_plan import PathFlight, Phase, Tolerances, flight_record
 from guidance.followers.base import FollowerError
 from guidance.offboard import LinkLost, OffboardLink
 from guidance.parameters import ParameterError, parse_assignment, read_params_file
@@ -156,9 +156,7 @@ def fly(args, link: OffboardLink, session, cls, given: dict, airframe, stopping:
                 flight.fail(state.t, f"simulated time limit {args.max_sim_time} s")
                 break
             answer = flight.step(state)
-            if not flight.finished and reaches_time_limit(state.t, interval_us * 1e-6, args.max_sim_time):
-                flight.fail(state.t, f"simulated time limit {args.max_sim_time} s")  # leaves lockstep now
-                answer = Answer(answer.messages, answer.setpoint, last=True)
+            answer = flight.within_time_limit(state, answer, interval_us * 1e-6, args.max_sim_time)
             if args.answer_delay_ms > 0.0:
                 time.sleep(args.answer_delay_ms * 1e-3)
             costs.mark("follow")

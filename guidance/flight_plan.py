@@ -183,6 +183,14 @@ class PathFlight:
             answer = Answer(answer.messages, answer.setpoint, True)
         return answer
 
+    def within_time_limit(self, state: VehicleState, answer: Answer, interval_s: float, limit_s: float) -> Answer:
+        """``answer`` as it stands, or, at the last sample before a simulated-time limit the simulator
+        shares (``reaches_time_limit``), the flight failed on it and the answer leaving lockstep."""
+        if self.finished or not reaches_time_limit(state.t, interval_s, limit_s):
+            return answer
+        self.fail(state.t, f"simulated time limit {limit_s} s")
+        return Answer(answer.messages, answer.setpoint, last=True)
+
     def fail(self, t: float, why: str) -> None:
         """End the flight as failed (before the follower took over, or by the launcher's limits)."""
         log.error("flight failed in %s: %s", self.phase.value, why)

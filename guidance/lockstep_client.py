@@ -22,7 +22,7 @@ import logging
 import os
 from collections.abc import Callable
 
-from guidance.flight_plan import Answer, PathFlight, Phase, flight_record, reaches_time_limit
+from guidance.flight_plan import PathFlight, Phase, flight_record
 from guidance.followers.base import Follower, FollowerOutput, FollowerStatus
 from guidance.offboard import LinkLost, OffboardLink
 from guidance.paths.base import Path
@@ -140,11 +140,8 @@ class LockstepClient:
                     flight.fail(state.t, f"simulated time limit {max_sim_time_s} s")
                     link.leave_lockstep(state, [], flight.start)
                     break
-                answer = flight.step(state)
-                if not flight.finished and reaches_time_limit(state.t, interval_us * 1e-6, max_sim_time_s):
-                    flight.fail(state.t, f"simulated time limit {max_sim_time_s} s")  # leaves lockstep now
-                    answer = Answer(answer.messages, answer.setpoint, last=True)
-                link.reply(state, *answer)
+                link.reply(state, *flight.within_time_limit(state, flight.step(state), interval_us * 1e-6,
+                                                            max_sim_time_s))
         except LinkLost:
             if flight.phase != Phase.FAILSAFE:
                 raise
