@@ -55,9 +55,11 @@ Your own guidance loop
 ----------------------
 ``LockstepClient`` connects to a running stack's API link, registers as its lockstep client and flies a
 ``step(state) -> setpoint`` function (or a Follower) on a path through the same flight plan as the
-built-ins: take-off, OFFBOARD, the laps, landing; it returns the ``FlightRecord``.
+built-ins: take-off, OFFBOARD, the laps, landing; it returns the ``FlightRecord``.  ``Tolerances``
+says how still the vehicle must hold at the path's start first (``fly(..., tolerances=)``).
 """
 
+from guidance.flight_plan import Tolerances
 from guidance.followers.base import Follower, FollowerError, FollowerOutput, FollowerStatus
 from guidance.lockstep_client import LockstepClient
 from guidance.parameters import Param, ParameterError
@@ -90,5 +92,5 @@ __all__ = [
     "flip", "flip_euler", "flip_yaw", "wrap_pi", "unwrap_near", "rotation_matrix", "body_to_world", "world_to_body",
     "euler_to_quaternion", "quaternion_to_euler",
     # your own loop
-    "LockstepClient", "FlightRecord",
+    "LockstepClient", "Tolerances", "FlightRecord",
 ]

@@ -5,7 +5,8 @@ import pytest
 
 from sitl.__main__ import main as sitl_main
 from tools.cli import build_parser, main
-from tools.flight import estimate_params, estimator_params
+from guidance.flight_plan import Tolerances
+from tools.flight import estimate_params, estimator_params, settle_tolerances
 
 
 @pytest.mark.parametrize("argv", [
@@ -49,3 +50,14 @@ def test_ground_truth_takes_its_acceleration_from_the_truth_when_the_acceleromet
     assert estimate_params("truth", "ideal") == []  # exact already: the paper's flights unchanged
     assert estimate_params("truth", "px4-sitl") == ["--param", "QP_EST_ACC=1"]
     assert estimate_params("ekf", "px4-sitl") == ["--param", "QP_EST=1", *estimator_params("px4-sitl")]
+
+
+def test_the_settle_before_the_path_is_one_the_wind_and_the_estimator_allow():
+    """fly's guidance and the fixture's ``stack.tolerances`` take it from one place."""
+    assert settle_tolerances("none", "truth") == settle_tolerances("paper", "truth") == Tolerances()  # 5 cm, 5 cm/s
+    on_ekf = settle_tolerances("none", "ekf")
+    assert (on_ekf.settle_distance_m, on_ekf.settle_speed_mps) == (0.2, 0.1)
+    for wind in ("constant:2,0", "dryden:5"):  # a velocity wind, whatever the estimator
+        windy = settle_tolerances(wind, "ekf")
+        assert (windy.settle_distance_m, windy.settle_speed_mps) == (0.5, 0.5)
+    assert on_ekf.settle_time_s == Tolerances().settle_time_s  # only the two bounds widen

@@ -123,3 +123,17 @@ def test_a_stack_that_senses_like_a_vehicle(quadpath_stack):
     stack.wait_sim(1.0)
     sensors = stack.truth_log().header["sensors"]
     assert (sensors["name"], sensors["seed"]) == ("px4-sitl", 4)
+
+
+def test_my_follower_flies_on_the_ekf_with_the_stacks_settle(quadpath_stack):
+    """On the EKF the hover holds a few cm off (an accelerometer bias reads as tilt), so the calm-air
+    5 cm settle is never met: the handle's ``tolerances`` are what ``quadpath fly`` waits for there."""
+    path = build_path("line", {"direction": [1.0, 0.0, 0.0], "length_m": 2.0})
+    stack = quadpath_stack(sensors="px4-sitl", estimator="ekf", seed=3, **below_the_start(path))
+    assert (stack.tolerances.settle_distance_m, stack.tolerances.settle_speed_mps) == (0.2, 0.1)
+    with LockstepClient(stack.api_url) as client:
+        record = client.fly(Carrot(path.for_laps(1), {"carrot_m": 1.0}), path, laps=1, tolerances=stack.tolerances)
+    assert record.failure is None and record.phase == "done"
+    m = stack.metrics(record)
+    assert m["completed"], m["failure"]
+    assert m["mean_distance_m"] < 0.3

@@ -11,6 +11,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from guidance.flight_plan import Tolerances
 from guidance.paths import Path as CoursePath
 from guidance.registry import MISSION, build_path
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME
@@ -41,6 +42,20 @@ SETTLE_IN_WIND = (0.5, 0.5)
 #: the hold sits b/(g·QP_VEL_KP·QP_POS_KP) off (6.4 cm at px4-sitl's σ 0.196 m/s²) until the path's
 #: turning makes the bias observable; the GPS's own 2.6 cm wander keeps it moving
 SETTLE_ON_EKF = (0.2, 0.1)
+
+
+def settle_tolerances(wind: str, estimator: str) -> Tolerances:
+    """How still the vehicle must hold at the path's start before the follower takes over, for a
+    flight in ``wind`` on ``estimator``: the calm-air defaults, or SETTLE_IN_WIND / SETTLE_ON_EKF
+    where those can never be met.  The guidance program gets them as --settle-distance-m and
+    --settle-speed-mps; a ``LockstepClient.fly`` as ``tolerances=``."""
+    if make_wind(wind).kind == "velocity":
+        distance, speed = SETTLE_IN_WIND
+    elif estimator != "truth":
+        distance, speed = SETTLE_ON_EKF
+    else:
+        return Tolerances()
+    return Tolerances(settle_distance_m=distance, settle_speed_mps=speed)
 
 
 @dataclass
@@ -167,10 +182,9 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
                   cfg.airframe, "--max-sim-time", str(max_sim),
                   "--follower-timeout", str(cfg.follower_timeout_s), "--answer-delay-ms", str(cfg.answer_delay_ms)]
         g_args += [] if cfg.lockstep else ["--realtime"]
-        if make_wind(cfg.wind).kind == "velocity":
-            g_args += ["--settle-distance-m", str(SETTLE_IN_WIND[0]), "--settle-speed-mps", str(SETTLE_IN_WIND[1])]
-        elif cfg.estimator != "truth":
-            g_args += ["--settle-distance-m", str(SETTLE_ON_EKF[0]), "--settle-speed-mps", str(SETTLE_ON_EKF[1])]
+        settle = settle_tolerances(cfg.wind, cfg.estimator)
+        g_args += ["--settle-distance-m", str(settle.settle_distance_m), "--settle-speed-mps",
+                   str(settle.settle_speed_mps)]
         if cfg.rate_hz:
             g_args += ["--rate-hz", str(cfg.rate_hz)]
         if cfg.follower_params:

@@ -50,6 +50,10 @@ The handle
   ``gcs_url`` (MAVSDK and ``LockstepClient``: ``udpin://127.0.0.1:PORT``), ``api_pymavlink`` /
   ``gcs_pymavlink`` (pymavlink's ``udpin:127.0.0.1:PORT``), ``api_port`` / ``gcs_port``; ``ports``
   (``tools.launch.StackPorts``), ``zenoh_endpoint`` and ``vehicle`` for the zenoh keys (DESIGN §7).
+* ``tolerances``: the settle at the path's start that this stack's wind and estimator allow (a
+  ``guidance.api.Tolerances``, what ``quadpath fly`` uses): ``client.fly(step, path,
+  tolerances=stack.tolerances)``.  The calm-air 5 cm / 5 cm/s default is never met on the EKF
+  (an accelerometer bias holds the hover a few cm off) or in a mean wind.
 * Waits in simulated seconds, ArduPilot-autotest style, read from zenoh (``quadpath/<vehicle>/truth``
   for time and position, ``quadpath/<vehicle>/autopilot/status`` for mode, armed, landed):
   ``wait_sim(seconds)``, ``wait_altitude(lo, hi, timeout_sim_s)`` (metres up, from ground truth),
@@ -97,13 +101,17 @@ class StackTimeout(AssertionError):
 class StackHandle:
     """One running sitl + autopilot (module docstring)."""
 
-    def __init__(self, stack, session, lockstep: bool, speed: float, seed: int, wall_factor: float):
+    def __init__(self, stack, session, lockstep: bool, speed: float, seed: int, wall_factor: float,
+                 tolerances=None):
         self._stack = stack
         self._session = session
         self.lockstep = lockstep
         self.speed = speed
         self.seed = seed
         self.wall_factor = wall_factor
+        #: the settle before the path that this stack's wind and estimator can meet (tools.flight.settle_tolerances):
+        #: ``LockstepClient.fly(..., tolerances=stack.tolerances)``
+        self.tolerances = tolerances
         self._started_wall = time.perf_counter()
         self._cond = threading.Condition()
         self._truth_raw: bytes | None = None
@@ -378,7 +386,7 @@ def start_stack(run_dir: Path, *, airframe: str | None = None, wind: str = "none
     from quadpath_interfaces.bus import open_session
     from sitl.sensor_profile import load_sensor_profile
     from sitl.wind import check_wind_spec
-    from tools.flight import ESTIMATORS, estimate_params
+    from tools.flight import ESTIMATORS, estimate_params, settle_tolerances
     from tools.launch import Stack
 
     check_wind_spec(wind)  # ValueError naming the spellings (none, paper, constant:N,E[,D], dryden[:W20[,HEADING]])
@@ -417,7 +425,8 @@ def start_stack(run_dir: Path, *, airframe: str | None = None, wind: str = "none
         session = open_session(connect=[stack.ports.zenoh_endpoint])
         if not autopilot.running():
             raise RuntimeError(f"the autopilot stopped (exit {autopilot.popen.returncode}):\n{autopilot.tail()}")
-        return StackHandle(stack, session, lockstep, speed, seed, wall_factor)
+        return StackHandle(stack, session, lockstep, speed, seed, wall_factor,
+                           settle_tolerances(wind, estimator))
     except BaseException:
         if session is not None:
             session.close()
