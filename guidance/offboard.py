@@ -38,6 +38,11 @@ M = mavlink
 #: what the guidance's flight loop spends its wall time on, per answered sample
 ACTIVITIES = ("wait", "receive", "follow", "send", "status")
 STOP_POLL_S = 0.2  # wall s: how soon a wait for a sample sees a stop (SIGTERM)
+#: wall s a leaving client waits for the autopilot to acknowledge its unregistration.  The last answer
+#: may be lost like any other; the autopilot then sends its sample again after SAMPLE_RESEND_S (0.25 s,
+#: autopilot.lockstep), and a client already gone would leave it waiting until it dropped the client
+#: as a miss
+LEAVE_CONFIRM_S = 1.0
 MASK_VELOCITY_XY_ALTITUDE_YAW = 2531  # vx, vy, z, yaw
 MASK_POSITION_YAW = 2552  # x, y, z, yaw
 
@@ -287,11 +292,35 @@ class OffboardLink:
         else:
             self.answer(state, messages, setpoint)
 
-    def leave_lockstep(self, state: VehicleState, messages: list, setpoint) -> None:
-        """The last answer: in lockstep it carries the unregistration, applied at its due tick."""
-        extra = [self.command_message(CMD_LOCKSTEP_CLIENT, 0)] if self.lockstep else []
-        self.answer(state, list(messages) + extra, setpoint)
+    def leave_lockstep(self, state: VehicleState, messages: list, setpoint,
+                       confirm_s: float = LEAVE_CONFIRM_S) -> bool:
+        """The last answer.  In lockstep it carries the unregistration (the autopilot applies it on
+        arrival), and the client stays until the autopilot acknowledges it, answering the sample
+        again if it comes again (that answer was lost), for up to ``confirm_s`` of wall time.  True
+        when the autopilot said it took it (or there was no lockstep to leave)."""
+        if not self.lockstep:
+            self.answer(state, list(messages), setpoint)
+            return True
+        self.status.acks.pop(CMD_LOCKSTEP_CLIENT, None)  # the registration's
+        self.answer(state, [*messages, self.command_message(CMD_LOCKSTEP_CLIENT, 0)], setpoint)
+        left = self._await_unregistration(time.perf_counter() + confirm_s)
         self.lockstep = False
+        if not left:
+            log.warning("the autopilot did not acknowledge the lockstep unregistration within %.1f s", confirm_s)
+        return left
+
+    def _await_unregistration(self, deadline: float) -> bool:
+        while True:
+            sample = self._apply_until_sample()  # a sample that comes again is answered again in there
+            if CMD_LOCKSTEP_CLIENT in self.status.acks:
+                return True
+            if sample is not None:  # a newer sample: the autopilot went on without us
+                return False
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0:
+                return False
+            if select.select([self.endpoint.sock], [], [], min(remaining, STOP_POLL_S))[0]:
+                self._read()
 
     def close(self) -> None:
         self.endpoint.close()

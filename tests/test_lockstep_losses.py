@@ -18,7 +18,7 @@ import threading
 
 import pytest
 
-from quadpath_interfaces.mavlink import LOOPBACK, frame_message_id, split_frames
+from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, LOOPBACK, frame_message_id, split_frames
 from quadpath_interfaces.mavlink import mavlink as M
 from tools import flight
 from tools.flight import FlightConfig, fly
@@ -35,6 +35,16 @@ ANSWERS = {M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED, M.MAVLINK_MSG_ID_SET_
 def carries(datagram: bytes, ids: set[int]) -> bool:
     frames, _ = split_frames(datagram)
     return any(frame_message_id(f) in ids for f in frames)
+
+
+def unregisters(datagram: bytes) -> bool:
+    """Whether the datagram carries a client's lockstep unregistration (its last answer)."""
+    if not carries(datagram, {M.MAVLINK_MSG_ID_COMMAND_LONG}):
+        return False
+    parser = M.MAVLink(None)
+    parser.robust_parsing = True
+    return any(m.get_type() == "COMMAND_LONG" and m.command == CMD_LOCKSTEP_CLIENT and m.param1 < 0.5
+               for m in parser.parse_buffer(datagram) or [])
 
 
 class LinkProxy(threading.Thread):
@@ -83,13 +93,15 @@ class LinkProxy(threading.Thread):
 
 class LossyProxy(LinkProxy):
     """On the API link, the guidance behind it: lockstep samples (ODOMETRY) and answers (setpoints)
-    are counted, and every Nth of each is dropped or sent twice."""
+    are counted, and every Nth of each is dropped or sent twice.  The client's last answer (its
+    unregistration) is dropped the first time."""
 
     def __init__(self, autopilot_port: int):
         super().__init__(autopilot_port)
         self.counts = dict.fromkeys(("samples", "answers"), 0)
         self.dropped = dict.fromkeys(("samples", "answers"), 0)
         self.doubled = dict.fromkeys(("samples", "answers"), 0)
+        self.leaves = 0
 
     def _forward(self, data: bytes, out: socket.socket, to, kind: str | None, drop: int, double: int) -> None:
         copies = 1
@@ -106,6 +118,10 @@ class LossyProxy(LinkProxy):
             out.sendto(data, to)
 
     def from_near(self, data: bytes) -> None:
+        if unregisters(data):
+            self.leaves += 1
+            if self.leaves == 1:
+                return
         kind = "answers" if carries(data, ANSWERS) else None
         self._forward(data, self.far_side, self.far, kind, DROP_ANSWER, DOUBLE_ANSWER)
 
@@ -143,6 +159,8 @@ def test_lost_and_doubled_samples_and_answers_fly_the_same_flight(tmp_path, monk
     assert proxy.counts["samples"] > 3 * DROP_SAMPLE and proxy.counts["answers"] > 3 * DROP_ANSWER, proxy.counts
     assert min(*proxy.dropped.values(), *proxy.doubled.values()) >= 3, (proxy.dropped, proxy.doubled)
 
+    # the last answer was lost too: its sample came again and the client, still there, answered it again
+    assert proxy.leaves == 2, proxy.leaves
     counts = json.loads((lossy_dir / "autopilot.json").read_text())["lockstep"]
     assert counts["misses"] == 0, counts
     # a lost sample or a lost answer: the sample goes again; a doubled sample is answered twice, a
