@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from quadpath_interfaces.airframe import load_airframe
+from quadpath_interfaces.truth import TruthLog
 from tools.experiments import run_campaigns
 from tools.experiments.base import PATH_START, TANGENT_YAW_DEG, hover_spec
 from tools.experiments.evidence import drag_airframe
@@ -175,6 +176,35 @@ def test_a_short_transient_x_campaign(tmp_path):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     report = (tmp_path / "report.md").read_text()
     assert "transient-x/fig08_indicators.png" in report and "Transient regime, initial x" in report
+
+
+@pytest.mark.integration
+@pytest.mark.timeout(600)
+def test_the_steady_campaign_on_one_warm_stack_gives_table6(tmp_path):
+    """§5.2 as ``experiment all`` flies it, both runs on one stack: the second starts ~92 s into the
+    stack's clock, and Table 6's computational effort replays its lap from the truth log on the
+    run's clock (read on the stack's, it found no rows and ``experiment all`` stopped there)."""
+    summary = run_campaigns(["steady"], tmp_path, ["nlgl", "carrot"], jobs=1)
+    assert summary["flown"] == ["steady"]
+    result = json.loads((tmp_path / "steady" / "results.json").read_text())
+    assert result["failed_runs"] == []
+    table = result["table6"]
+    for f in ("nlgl", "carrot"):
+        ours, paper = table[f]["ours"], table[f]["paper"]
+        assert ours["lap_time_s"] == pytest.approx(paper["lap_time_s"], rel=0.05)
+        assert ours["mean_distance_m"] < 0.03 and ours["mean_abs_yaw_error_deg"] < 4.0
+    truth_starts = sorted(TruthLog.read(run).header.get("start_time_s", 0.0)
+                          for run in (tmp_path / "steady" / "runs").glob("*/truth.bin"))
+    assert len(truth_starts) == 2 and truth_starts[1] > 80.0  # one stack: the second run began ~92 s in
+    effort = result["computational_effort"]
+    assert effort["reference"] == "nlgl" and effort["physics_us_per_step"] > 0.0
+    for f in ("nlgl", "carrot"):
+        timed = effort["followers"][f]
+        assert timed["calls_timed"] > 0.9 * PAPER_TABLE6[f]["lap_time_s"] * timed["rate_hz"]  # the whole lap
+        assert math.isfinite(timed["us_per_call"]) and timed["us_per_call"] > 0.0
+    assert effort["followers"]["nlgl"]["normalised"] == pytest.approx(1.0)
+    assert "fig07_steady_lap_3d.png" in result["figures"]
+    assert "Table 6" in (tmp_path / "report.md").read_text()
 
 
 @pytest.mark.integration
