@@ -11,11 +11,14 @@ pymavlink's own description of the message (field names and order, array lengths
 payload's ``struct`` format), whose instances read like pymavlink's messages (same field names,
 ``get_type()``, ``get_srcSystem()`` …) and that packs and unpacks with one precompiled ``struct``
 call.  The bytes are the same as pymavlink's (tests/test_codec.py checks every message both ways).
-Everything else, and every signed frame, goes through pymavlink.
+They are signed here too (MAVLink 2 signing: the SIGNED incompat flag, the CRC over that header, then
+link id, a 48-bit timestamp and the first 6 bytes of SHA-256(secret + the frame so far)); pymavlink
+signs the same way at 2.2-2.4 times the cost (tools/signing_cost.py).  Everything else goes through pymavlink.
 """
 
 from __future__ import annotations
 
+import hashlib
 import inspect
 import struct
 from typing import Any, ClassVar
@@ -35,6 +38,10 @@ MAGIC_V2 = mavlink.PROTOCOL_MARKER_V2
 HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys, comp, msgid (24 bits)
 HEADER_LEN = HEADER.size
 CRC = struct.Struct("<H")
+SIGNED_FLAG = mavlink.MAVLINK_IFLAG_SIGNED
+SIGNATURE_BLOCK_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN  # link id (1) + timestamp (6) + signature (6)
+SIGNATURE_LEN = 6
+SIGNATURE_HEAD = struct.Struct("<BQ")  # link id, timestamp: its first 7 bytes (the timestamp's low 48 bits)
 
 #: Messages decoded and encoded here: the lockstep's critical path (simulator <-> autopilot <->
 #: guidance) and the telemetry streamed at tens of Hz.  Only numeric fields (no char arrays).
@@ -94,7 +101,8 @@ class Record:
         return self._seq
 
     def get_signed(self) -> bool:
-        return False
+        buf = self._msgbuf
+        return buf is not None and bool(buf[2] & SIGNED_FLAG)
 
     def get_fieldnames(self) -> tuple[str, ...]:
         return self.fieldnames
@@ -127,14 +135,26 @@ class Record:
 
     def pack(self, seq: int, system: int, component: int) -> bytes:
         """The whole unsigned MAVLink 2 frame."""
+        frame = self._frame(0, seq, system, component)
+        self._msgbuf = frame
+        return frame
+
+    def pack_signed(self, seq: int, system: int, component: int, link_id: int, timestamp: int,
+                    secret: bytes) -> bytes:
+        """The whole signed MAVLink 2 frame: ``timestamp`` in the wire's 10 µs ticks (48 bits)."""
+        body = self._frame(SIGNED_FLAG, seq, system, component) + SIGNATURE_HEAD.pack(link_id, timestamp)[:7]
+        frame = body + hashlib.sha256(secret + body).digest()[:SIGNATURE_LEN]
+        self._msgbuf = frame
+        return frame
+
+    def _frame(self, incompat: int, seq: int, system: int, component: int) -> bytes:
+        """Header, payload and CRC (which covers the header from its length byte on)."""
         payload = self.payload()
         mid = self.msg_id
-        head = HEADER.pack(MAGIC_V2, len(payload), 0, 0, seq, system, component, mid & 0xFFFF, mid >> 16)
+        head = HEADER.pack(MAGIC_V2, len(payload), incompat, 0, seq, system, component, mid & 0xFFFF, mid >> 16)
         crc = mcrf4xx(self._extra_byte, mcrf4xx(payload, mcrf4xx(memoryview(head)[1:])))
-        frame = head + payload + CRC.pack(crc)
-        self._msgbuf = frame
         self._seq, self._src_system, self._src_component = seq, system, component
-        return frame
+        return head + payload + CRC.pack(crc)
 
     def to_pymavlink(self):
         """The same message as a pymavlink object (for signing, or code that wants one)."""
@@ -239,10 +259,6 @@ def decode_frame(frame) -> Record | None:
     if crc != frame[-2] | frame[-1] << 8:
         raise ValueError(f"bad CRC in {cls.msgname}")
     return cls.unpack(frame)
-
-
-SIGNED_FLAG = mavlink.MAVLINK_IFLAG_SIGNED
-SIGNATURE_BLOCK_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
 
 
 def decode_signed_frame(frame) -> Record | None:

@@ -151,17 +151,20 @@ class UdpEndpoint:
             self.tx_errors += 1
 
     def frame(self, msg) -> bytes:
-        """One message as a frame with this link's next sequence number: a codec record packs itself
-        (the fast path), anything else (or any message on a signing link) goes through pymavlink."""
+        """One message as a frame with this link's next sequence number: a codec record packs (and
+        signs) itself, the fast path; anything else goes through pymavlink."""
         mav = self.mav
+        signing = self.signing
         if isinstance(msg, Record):
-            if self.signing is None:
+            if signing is None:
                 buf = msg.pack(mav.seq, mav.srcSystem, mav.srcComponent)
-                mav.seq = (mav.seq + 1) % 256
-                return buf
-            msg = msg.to_pymavlink()
-        if self.signing is not None:
-            mav.signing.timestamp = self.signing.clock.stamp()  # pymavlink signs with it
+            else:
+                buf = msg.pack_signed(mav.seq, mav.srcSystem, mav.srcComponent, signing.link_id,
+                                      signing.clock.stamp(), signing.secret)
+            mav.seq = (mav.seq + 1) % 256
+            return buf
+        if signing is not None:
+            mav.signing.timestamp = signing.clock.stamp()  # pymavlink signs with it
         buf = msg.pack(mav)
         mav.seq = (mav.seq + 1) % 256
         return buf

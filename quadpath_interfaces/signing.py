@@ -35,6 +35,8 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from quadpath_interfaces.codec import SIGNATURE_BLOCK_LEN, SIGNATURE_LEN
+
 log = logging.getLogger(__name__)
 
 EPOCH_2015_UNIX_S = 1_420_070_400  # 2015-01-01 00:00:00 UTC, MAVLink's signing epoch
@@ -44,8 +46,6 @@ KEY_FILE_LEN = SECRET_LEN + 8
 KEY_FILE_MODE = 0o600
 TIMESTAMP_LIMIT = 1 << 48  # the wire carries 48 bits
 NEW_STREAM_MAX_LAG = 60 * TICKS_PER_S  # a stream first heard more than this behind our clock is a replay
-SIGNATURE_LEN = 6
-SIGNATURE_BLOCK_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN  # link id (1) + timestamp (6) + signature (6)
 
 #: accepted unsigned even on a signed link: a radio's status, and HEARTBEAT (so a ground station
 #: without the key still sees the vehicle and can be told why nothing else works)

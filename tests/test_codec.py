@@ -77,6 +77,39 @@ def test_every_fast_message_matches_pymavlink_both_ways(py_class, zero_tail):
         assert same_values([getattr(back, n) for n in py_class.fieldnames], args)
 
 
+@pytest.mark.parametrize("py_class", FAST_MESSAGES, ids=lambda c: c.msgname)
+def test_every_fast_message_is_signed_as_pymavlink_signs_it(py_class):
+    """The signed frame byte for byte (flag, CRC over that header, link id, 48-bit timestamp,
+    signature), and pymavlink with the key reads ours as good; decode_signed_frame reads it back."""
+    rng = random.Random(1000 + py_class.id)
+    secret = bytes(rng.randrange(256) for _ in range(32))
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    mav.signing.secret_key, mav.signing.sign_outgoing, mav.signing.link_id = secret, True, 200
+    reader = mavlink.MAVLink(None)
+    reader.signing.secret_key = secret
+    record_type = record_for(py_class)
+    timestamp = 0
+    for trial in range(10):
+        args = random_args(py_class, rng, zero_tail=trial % 2 == 1)
+        mav.seq = trial * 29 % 256
+        timestamp += rng.randrange(1, 1 << 44)  # rising, as a reader wants them (else a replay)
+        mav.signing.timestamp = timestamp
+        theirs = py_class(*args).pack(mav)
+        ours = record_type(*args).pack_signed(mav.seq, 1, 1, 200, timestamp, secret)
+        assert ours == theirs
+        back = reader.decode(bytearray(ours))
+        assert back.get_signed() and reader.signing.badsig_count == 0
+        assert same_values([getattr(back, n) for n in py_class.fieldnames], args)
+        mine = codec.decode_signed_frame(ours)
+        assert type(mine) is record_type and mine.get_signed()
+        assert same_values([getattr(mine, n) for n in py_class.fieldnames], args)
+    assert reader.signing.goodsig_count == 10
+    assert not record_type(*args).get_signed()  # built, not packed yet
+    record = record_type(*args)
+    record.pack(0, 1, 1)
+    assert not record.get_signed()
+
+
 def test_defaults_and_keywords_as_pymavlink():
     short = codec.Odometry(1, 1, 12, 0.0, 0.0, 0.0, [1, 0, 0, 0], 0, 0, 0, 0, 0, 0, [0.0] * 21, [0.0] * 21)
     assert (short.reset_counter, short.estimator_type, short.quality) == (0, 0, 0)

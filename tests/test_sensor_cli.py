@@ -3,9 +3,9 @@ starts (fly, up, experiment, python -m sitl); a good one reaches the simulator's
 
 import pytest
 
+from guidance.flight_plan import Tolerances
 from sitl.__main__ import main as sitl_main
 from tools.cli import build_parser, main
-from guidance.flight_plan import Tolerances
 from tools.flight import estimate_params, estimator_params, settle_tolerances
 
 

@@ -25,12 +25,13 @@ from tools.bench import _median, physics_alone_rtf
 HERE = Path(__file__).resolve().parents[1]
 
 
-def fly_rtf(tree: Path, follower: str, out: Path) -> float | None:
-    """One lockstep helix lap flown by ``tree``'s code; its real-time factor (None if it failed)."""
+def fly_rtf(tree: Path, follower: str, out: Path, extra: tuple[str, ...] = ()) -> float | None:
+    """One lockstep helix lap flown by ``tree``'s code; its real-time factor (None if it failed).
+    ``extra``: more ``quadpath fly`` arguments, the same for both trees."""
     env = dict(os.environ, PYTHONPATH=str(tree))
     metrics = out / "metrics.json"
     cmd = [sys.executable, "-m", "tools.cli", "fly", "--follower", follower, "--path", "helix", "--laps", "1",
-           "--out", str(out), "--json", str(metrics)]
+           "--out", str(out), "--json", str(metrics), *extra]
     done = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True, timeout=1800)
     if done.returncode != 0 or not metrics.exists():
         print(f"  {tree}: {follower} failed (exit {done.returncode})", file=sys.stderr)
@@ -46,7 +47,10 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--followers", nargs="*", default=["nlgl", "backstepping"])
     ap.add_argument("--json", type=Path, help="write every measurement here")
+    ap.add_argument("--signing-key", type=Path, metavar="FILE",
+                    help="fly MAVLink 2 signed stacks with this key (quadpath keygen FILE)")
     args = ap.parse_args(argv)
+    extra = ("--signing-key", str(args.signing_key.resolve())) if args.signing_key else ()
     trees = {"before": args.before.resolve(), "after": HERE}
     rows = []
     with tempfile.TemporaryDirectory(prefix="quadpath-compare-") as tmp:
@@ -55,7 +59,7 @@ def main(argv=None) -> int:
             for f in args.followers:
                 order = ("before", "after") if r % 2 == 0 else ("after", "before")  # neither always goes first
                 for side in order:
-                    rtf = fly_rtf(trees[side], f, Path(tmp) / f"r{r}-{side}-{f}")
+                    rtf = fly_rtf(trees[side], f, Path(tmp) / f"r{r}-{side}-{f}", extra)
                     row["flights"].setdefault(f, {})[side] = rtf
                     print(f"round {r + 1}/{args.rounds}  {f:<22} {side:<6} {rtf or 0:5.1f}× real time "
                           f"(physics alone {row['physics_rtf']:.1f}×)", flush=True)
