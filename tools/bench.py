@@ -111,9 +111,12 @@ PROCESSES = (("sitl", "sitl.json"), ("autopilot", "autopilot.json"), ("guidance"
 
 
 def tick_breakdown(run_dir: Path) -> dict:
-    """µs per HIL tick for every activity of every process of one flight (their own counters)."""
-    sitl = json.loads((run_dir / "sitl.json").read_text())
-    ticks = sitl["tick_costs"]["ticks"]
+    """µs per HIL tick for every activity of every process of one flight (their own counters); none
+    when the simulator left no summary (a flight that failed early: the other rounds still count)."""
+    try:
+        ticks = json.loads((run_dir / "sitl.json").read_text())["tick_costs"]["ticks"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
     out = {}
     for name, filename in PROCESSES:
         try:
@@ -129,13 +132,14 @@ def run_bench(args) -> int:
     """Interleaved rounds: physics alone, then a one-lap lockstep flight per follower; the ratio of
     each flight's real-time factor to the physics-alone factor of its own round."""
     out_dir = Path(args.out)
+    signing_key = str(Path(args.signing_key).resolve()) if getattr(args, "signing_key", None) else None
     rounds: list[dict] = []
     failed = []
     for r in range(args.rounds):
         row = {"physics_rtf": physics_alone_rtf(), "flights": {}}
         for follower in args.followers:
             run_dir = out_dir / f"round{r}" / follower
-            m = fly(FlightConfig(follower=follower, laps=1), run_dir)
+            m = fly(FlightConfig(follower=follower, laps=1, signing_key=signing_key), run_dir)
             if not m.get("completed"):
                 failed.append(follower)
             row["flights"][follower] = {"rtf": m.get("realtime_factor"), "sim_time_s": m.get("sim_time_s"),
@@ -145,7 +149,7 @@ def run_bench(args) -> int:
                   f"(physics alone {row['physics_rtf']:.1f}×)", flush=True)
         row["physics_rtf_after"] = physics_alone_rtf()
         rounds.append(row)
-    results = {"rounds": rounds, "followers": summarise(rounds, args.followers)}
+    results = {"rounds": rounds, "followers": summarise(rounds, args.followers), "signed": signing_key is not None}
     print_ratio_table(results)
     print_breakdown(results)
     if args.extras:
@@ -190,6 +194,8 @@ def _median(values: list[float]) -> float | None:
 
 def print_ratio_table(results: dict) -> None:
     print()
+    if results.get("signed"):
+        print("every link MAVLink 2 signed (--signing-key), but the HIL link, which PX4 does not sign either")
     print(f"{'follower':<24} {'chain ×':>8} {'physics ×':>10} {'ratio':>6} {'range':>12}")
     for f, v in results["followers"].items():
         lo, hi = v["ratio_range"] or (0.0, 0.0)

@@ -178,6 +178,9 @@ def build_parser() -> Parser:
     b.add_argument("--extras", action="store_true",
                    help="also plain floats vs numpy physics, and NLGL with quiet GCS streams and sleep-only waits")
     b.add_argument("--out", type=Path, default=Path("runs/bench"))
+    b.add_argument("--signing-key", type=Path, metavar="FILE",
+                   help="fly the rounds' stacks MAVLink 2 signed with this key (quadpath keygen FILE): signing's cost "
+                        "in the chain, beside an unsigned run")
     b.add_argument("--soak", action="store_true",
                    help="instead: one long lockstep flight (circle laps): memory per process, lockstep misses, "
                         "the truth log complete")
