@@ -293,21 +293,18 @@ class OffboardLink:
             self.answer(state, messages, setpoint)
 
     def leave_lockstep(self, state: VehicleState, messages: list, setpoint,
-                       confirm_s: float = LEAVE_CONFIRM_S) -> bool:
+                       confirm_s: float = LEAVE_CONFIRM_S) -> None:
         """The last answer.  In lockstep it carries the unregistration (the autopilot applies it on
         arrival), and the client stays until the autopilot acknowledges it, answering the sample
-        again if it comes again (that answer was lost), for up to ``confirm_s`` of wall time.  True
-        when the autopilot said it took it (or there was no lockstep to leave)."""
+        again if it comes again (that answer was lost), for up to ``confirm_s`` of wall time."""
         if not self.lockstep:
             self.answer(state, list(messages), setpoint)
-            return True
+            return
         self.status.acks.pop(CMD_LOCKSTEP_CLIENT, None)  # the registration's
         self.answer(state, [*messages, self.command_message(CMD_LOCKSTEP_CLIENT, 0)], setpoint)
-        left = self._await_unregistration(time.perf_counter() + confirm_s)
-        self.lockstep = False
-        if not left:
+        if not self._await_unregistration(time.perf_counter() + confirm_s):
             log.warning("the autopilot did not acknowledge the lockstep unregistration within %.1f s", confirm_s)
-        return left
+        self.lockstep = False
 
     def _await_unregistration(self, deadline: float) -> bool:
         while True:

@@ -16,7 +16,7 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from quadpath_interfaces.codec import Record, decode_frame, decode_signed_frame
+from quadpath_interfaces.codec import SIGNATURE_BLOCK_LEN, Record, decode_frame, decode_signed_frame
 from quadpath_interfaces.signing import LinkSigning, Rejection, RejectionHook, frame_message_id
 
 os.environ.setdefault("MAVLINK20", "1")  # pymavlink.mavutil, where a program uses it, speaks MAVLink 2 too
@@ -56,7 +56,6 @@ COMP_ONBOARD = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191, the guidance (compan
 
 MAGIC_V2, MAGIC_V1 = mavlink.PROTOCOL_MARKER_V2, mavlink.PROTOCOL_MARKER_V1
 V2_HEADER_LEN, V1_HEADER_LEN, CRC_LEN = mavlink.HEADER_LEN_V2, mavlink.HEADER_LEN_V1, 2
-SIGNATURE_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
 INCOMPAT_SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
 
 
@@ -67,7 +66,7 @@ def frame_length(data, i: int) -> int | None:
         return None
     magic, payload_len = data[i], data[i + 1]
     if magic == MAGIC_V2:
-        return V2_HEADER_LEN + payload_len + CRC_LEN + (SIGNATURE_LEN if data[i + 2] & INCOMPAT_SIGNED else 0)
+        return V2_HEADER_LEN + payload_len + CRC_LEN + (SIGNATURE_BLOCK_LEN if data[i + 2] & INCOMPAT_SIGNED else 0)
     if magic == MAGIC_V1:
         return V1_HEADER_LEN + payload_len + CRC_LEN
     return None
