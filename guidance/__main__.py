@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from guidance.flight_plan import PathFlight, Phase, Tolerances, flight_record
+from guidance.flight_plan import START_GROUND, STARTS, PathFlight, Phase, Tolerances, flight_record
 from guidance.followers.base import FollowerError
 from guidance.offboard import LinkLost, OffboardLink
 from guidance.parameters import ParameterError, parse_assignment, read_params_file
@@ -41,6 +41,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--follower", default="nlgl", help="registered name or module:Class (quadpath list)")
     ap.add_argument("--path", default="helix", help="registered name, module:callable, or mission")
     ap.add_argument("--laps", type=float, default=2.0, help="laps of the path to fly (default 2)")
+    ap.add_argument("--start", choices=STARTS, default=START_GROUND,
+                    help="take off from the ground (default), or take over a vehicle the simulator placed "
+                         "hovering at the path start (sitl --airborne)")
     ap.add_argument("--rate-hz", type=float, help="follower rate (default: the follower's own, 50 or 250 Hz)")
     ap.add_argument("--params", type=Path, help="follower parameter file (TOML: top-level keys, or "
                                                 "[common] and a table named after the follower)")
@@ -143,9 +146,9 @@ def fly(args, link: OffboardLink, session, cls, given: dict, airframe, stopping:
             link.register_lockstep(interval_us)
         watchdog = CallWatchdog(args.follower_timeout, lambda what, s: abandon(args, link, flight, what, s))
         tolerances = Tolerances(settle_distance_m=args.settle_distance_m, settle_speed_mps=args.settle_speed_mps)
-        flight = PathFlight(link, follower, args.laps, tolerances, watchdog=watchdog)
-        log.info("flying %s on the %s, %g laps, follower at %g Hz, %s", args.follower, args.path, args.laps,
-                 follower.rate_hz, "lockstep" if args.lockstep else "real time")
+        flight = PathFlight(link, follower, args.laps, tolerances, watchdog=watchdog, start=args.start)
+        log.info("flying %s on the %s, %g laps from %s, follower at %g Hz, %s", args.follower, args.path,
+                 args.laps, args.start, follower.rate_hz, "lockstep" if args.lockstep else "real time")
         next_status = 0.0
         costs = link.costs
         costs.restart()

@@ -56,7 +56,9 @@ Your own guidance loop
 ``LockstepClient`` connects to a running stack's API link, registers as its lockstep client and flies a
 ``step(state) -> setpoint`` function (or a Follower) on a path through the same flight plan as the
 built-ins: take-off, OFFBOARD, the laps, landing; it returns the ``FlightRecord``.  ``Tolerances``
-says how still the vehicle must hold at the path's start first (``fly(..., tolerances=)``).
+says how still the vehicle must hold at the path's start first (``fly(..., tolerances=)``);
+``fly(..., start="hover")`` takes over a vehicle that starts hovering there (the fixture's
+``airborne=True``) instead of taking off.
 """
 
 from guidance.flight_plan import Tolerances

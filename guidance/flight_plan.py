@@ -3,6 +3,14 @@
     prepare (MIS_TAKEOFF_ALT) -> arm -> take off -> settle at the path start -> OFFBOARD
     -> follow the path for N laps -> land -> disarm -> done
 
+or, from a hover at the path start (``start="hover"``: the simulator placed the vehicle there, airborne,
+motors at hover speed, as the paper's §5 simulations begin):
+
+    arm (forced: PX4 refuses to arm in the air otherwise) -> OFFBOARD -> follow ... -> done
+
+The forced arm rides in the answer to the very first sample with the hold setpoint that closes it, so
+the autopilot holds the vehicle from its first control tick and OFFBOARD finds its setpoints streaming.
+
 Every decision is taken at a sample, from the sample and what the autopilot said before it, and every
 command rides in the answer to a sample: so in lockstep the whole flight happens at the same simulated
 instants on every run.  Commands are re-sent after ``RESEND_S`` simulated seconds without an ACK.
@@ -39,6 +47,10 @@ RESEND_S = 0.5
 MAX_TRIES = 6
 NAN = float("nan")
 LAND_COMMAND = (M.MAV_CMD_NAV_LAND, 0, 0, 0, NAN, NAN, NAN, NAN)
+
+START_GROUND, START_HOVER = "ground", "hover"
+#: where a flight begins: on the ground below the path start, or hovering at it
+STARTS = (START_GROUND, START_HOVER)
 
 
 class Phase(Enum):
@@ -133,8 +145,11 @@ class CommandSender:
 
 class PathFlight:
     def __init__(self, link: OffboardLink, follower: Follower, laps: float, tolerances: Tolerances | None = None,
-                 watchdog=None):
+                 watchdog=None, start: str = START_GROUND):
+        if start not in STARTS:
+            raise ValueError(f"a flight starts from one of {', '.join(STARTS)}, not {start!r}")
         self.link = link
+        self.start_from = start
         self.follower = follower
         self.path = follower.path
         self.tol = tolerances or Tolerances()
@@ -200,6 +215,11 @@ class PathFlight:
     # --- phases (each returns the Answer, or None for "hold, and go on to an immediate phase") -----
     def _prepare(self, state: VehicleState, out: list) -> Answer | None:
         t = state.t
+        if self.start_from == START_HOVER:  # nothing to take off to: take the vehicle over where it hovers
+            self._enter(Phase.ARM, t)
+            self.commands.issue(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, FORCE_ARM_MAGIC)
+            self.commands.result(t, out)
+            return None
         value = self.link.status.params.get("MIS_TAKEOFF_ALT")
         if value is not None and abs(value - self.start.z) < 1e-3:
             self._enter(Phase.ARM, t)
@@ -214,7 +234,10 @@ class PathFlight:
     def _arm(self, state: VehicleState, out: list) -> Answer | None:
         t = state.t
         result = self.commands.result(t, out)
-        if result == M.MAV_RESULT_ACCEPTED:
+        if result == M.MAV_RESULT_ACCEPTED and self.start_from == START_HOVER:
+            self._enter_offboard(t)
+            self.commands.result(t, out)  # in this answer: the vehicle is already where the path starts
+        elif result == M.MAV_RESULT_ACCEPTED:
             self._enter(Phase.TAKEOFF, t)
             self.commands.issue(M.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN, NAN)
         elif result == M.MAV_RESULT_DENIED and t - self._phase_t < self.tol.arm_wait_s:
@@ -239,10 +262,7 @@ class PathFlight:
         if near and state.speed() < tol.settle_speed_mps:
             self._settled_since = t if self._settled_since is None else self._settled_since
             if t - self._settled_since >= tol.settle_time_s:
-                self._enter(Phase.OFFBOARD, t)
-                armed_flag = M.MAV_MODE_FLAG_SAFETY_ARMED if self.link.status.armed else 0
-                self.commands.issue(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | armed_flag,
-                                    MainMode.OFFBOARD, 0)
+                self._enter_offboard(t)
                 return None
         else:
             self._settled_since = None
@@ -307,6 +327,12 @@ class PathFlight:
         return None
 
     # --- helpers --------------------------------------------------------------------------------
+    def _enter_offboard(self, t: float) -> None:
+        self._enter(Phase.OFFBOARD, t)
+        armed_flag = M.MAV_MODE_FLAG_SAFETY_ARMED if self.link.status.armed else 0
+        self.commands.issue(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | armed_flag,
+                            MainMode.OFFBOARD, 0)
+
     def _enter(self, phase: Phase, t: float) -> None:
         log.info("t=%7.3f s  %s", t, phase.value)
         self.phase = phase

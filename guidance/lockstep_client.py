@@ -22,7 +22,7 @@ import logging
 import os
 from collections.abc import Callable
 
-from guidance.flight_plan import PathFlight, Phase, Tolerances, flight_record
+from guidance.flight_plan import START_GROUND, PathFlight, Phase, Tolerances, flight_record
 from guidance.followers.base import Follower, FollowerOutput, FollowerStatus
 from guidance.offboard import LinkLost, OffboardLink
 from guidance.paths.base import Path
@@ -110,14 +110,17 @@ class LockstepClient:
 
     def fly(self, step: Callable[[VehicleState], object] | Follower, path: Path | str, laps: float = 1.0, *,
             output: FollowerOutput = FollowerOutput.VELOCITY_ALTITUDE_YAW, rate_hz: float = 50.0,
-            max_sim_time_s: float = 600.0, tolerances: Tolerances | None = None) -> FlightRecord:
+            max_sim_time_s: float = 600.0, tolerances: Tolerances | None = None,
+            start: str = START_GROUND) -> FlightRecord:
         """Take off, fly ``laps`` laps of ``path`` with ``step`` (or a Follower built on the course), land.
 
         ``path``: a Path (the course is ``path.for_laps(laps)``) or a registered name.  A Follower
         given here must already be built on that course.  ``tolerances``: how still the vehicle must
         hold at the path's start before ``step`` takes over, and the phases' time limits; the defaults
         (5 cm, 5 cm/s) suit ground truth in calm air.  A stack on its EKF or in a mean wind never holds
-        that still: pass the fixture's ``stack.tolerances`` (what ``quadpath fly`` uses there)."""
+        that still: pass the fixture's ``stack.tolerances`` (what ``quadpath fly`` uses there).
+        ``start="hover"``: the vehicle hovers at the path's start already (the fixture's
+        ``airborne=True``): arm it there and follow at once, without the take-off."""
         course = (build_path(path) if isinstance(path, str) else path).for_laps(laps)
         if isinstance(step, Follower):
             follower = step
@@ -135,7 +138,7 @@ class LockstepClient:
         # A call that hangs: the autopilot drops a silent client after its lockstep timeout and fails
         # safe; when the call comes back it raises, and the flight ends as for any fault.
         watchdog = CallWatchdog(self.follower_timeout_s, lambda what, s: None, block_late_return=False)
-        flight = PathFlight(link, follower, laps, tolerances, watchdog=watchdog)
+        flight = PathFlight(link, follower, laps, tolerances, watchdog=watchdog, start=start)
         try:
             while not flight.finished:
                 state = link.next_sample(self.sample_timeout_s)

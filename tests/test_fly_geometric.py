@@ -10,6 +10,7 @@ import sys
 import time
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from quadpath_interfaces.bus import guidance_status_key, open_session
@@ -24,9 +25,10 @@ PAPER_LAP_S = 40.38
 PAPER_SPEED = 0.4897
 
 
-@pytest.mark.parametrize("follower", ["nlgl", "carrot"])
-def test_two_helix_laps_match_the_paper(follower, run_dir):
-    m = fly(FlightConfig(follower=follower, laps=2), run_dir)
+# NLGL from a hover at the path's start, as the paper's simulations begin; Carrot takes off from the ground
+@pytest.mark.parametrize(("follower", "start"), [("nlgl", "hover"), ("carrot", "ground")])
+def test_two_helix_laps_match_the_paper(follower, start, run_dir):
+    m = fly(FlightConfig(follower=follower, laps=2, start=start), run_dir)
     assert m["completed"], m.get("failure")
     assert len(m["laps"]) == 2
     assert m["mean_distance_m"] < 0.03  # paper: ~0.02 m
@@ -41,6 +43,15 @@ def test_two_helix_laps_match_the_paper(follower, run_dir):
         assert key in m
     truth = TruthLog.read(run_dir / "truth.bin")
     assert truth["armed"][-1] == 0.0 and truth["on_ground"][-1] == 1.0  # landed and disarmed
+    events = m["events_s"]
+    if start == "hover":  # placed at the path start (3, 0, 3), hovering; taken over at once, no take-off
+        assert (truth["north"][0], truth["east"][0], truth["down"][0]) == (3.0, 0.0, -3.0)
+        assert truth["on_ground"][0] == 0.0 and truth["armed"][1] == 1.0  # armed from the first control tick
+        early = truth["t"] < events["follow"] + 1.0
+        assert np.abs(truth["down"][early] + 3.0).max() < 0.01  # no sag while it was taken over
+        assert "takeoff" not in events and "settle" not in events and events["follow"] <= 0.04 + 1e-9
+    else:
+        assert truth["on_ground"][0] == 1.0 and events["takeoff"] < events["settle"] < events["follow"]
 
 
 @pytest.mark.timeout(900)  # three flights, one of them beside a busy core

@@ -15,6 +15,7 @@ import json
 import select
 import socket
 import threading
+from dataclasses import replace
 
 import pytest
 
@@ -26,7 +27,9 @@ from tools.launch import Stack
 
 pytestmark = pytest.mark.integration
 
-FLIGHT = FlightConfig(follower="nlgl", laps=0.05, gcs_streams=False)
+FLIGHT = FlightConfig(follower="nlgl", laps=0.05, start="hover", gcs_streams=False)
+#: long enough for at least three of each kind of loss (DROP_*, DOUBLE_* below)
+LOSSY_FLIGHT = replace(FLIGHT, laps=0.15)
 # every Nth lockstep datagram of each kind is dropped or delivered twice (odd periods: they never coincide)
 DROP_SAMPLE, DOUBLE_SAMPLE, DROP_ANSWER, DOUBLE_ANSWER = 151, 157, 163, 167
 ANSWERS = {M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED, M.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET}
@@ -132,7 +135,7 @@ class LossyProxy(LinkProxy):
 
 @pytest.mark.timeout(400)  # two short flights
 def test_lost_and_doubled_samples_and_answers_fly_the_same_flight(tmp_path, monkeypatch):
-    clean = fly(FLIGHT, tmp_path / "clean")
+    clean = fly(LOSSY_FLIGHT, tmp_path / "clean")
     assert clean["completed"], clean.get("failure")
 
     proxies: list[LossyProxy] = []
@@ -150,7 +153,7 @@ def test_lost_and_doubled_samples_and_answers_fly_the_same_flight(tmp_path, monk
     monkeypatch.setattr(flight, "Stack", StackBehindALossyLink)
     lossy_dir = tmp_path / "lossy"
     try:
-        lossy = fly(FLIGHT, lossy_dir)
+        lossy = fly(LOSSY_FLIGHT, lossy_dir)
     finally:
         for proxy in proxies:
             proxy.stop()

@@ -226,7 +226,7 @@ def test_a_recorded_and_watched_flight_flies_as_an_unrecorded_one(tmp_path):
     from tools.flight import FlightConfig, fly
     from tools.launch import free_port
 
-    cfg = FlightConfig(follower="nlgl", laps=0.05)
+    cfg = FlightConfig(follower="nlgl", laps=0.05, start="hover")
     plain = fly(cfg, tmp_path / "plain")
     assert plain["completed"], plain.get("failure")
     attached = []

@@ -58,12 +58,19 @@ def below_the_start(path) -> dict:
     return {"spawn": (north, east, down), "spawn_yaw_deg": math.degrees(flip_yaw(path.heading(path.gamma_start)))}
 
 
+def hovering_at_the_start(path) -> dict:
+    """The fixture's options that start the vehicle hovering at the path start, facing along it."""
+    x, y, z = path.point(path.gamma_start)
+    return {**below_the_start(path), "spawn": flip(x, y, z), "airborne": True}
+
+
 def test_my_follower_flies_the_line(quadpath_stack):
     path = build_path("line", {"length_m": 6.0})
     stack = quadpath_stack(wind="none", seed=0, **below_the_start(path))
     with LockstepClient(stack.api_url) as client:
         record = client.fly(Carrot(path.for_laps(1), {"carrot_m": 1.0}), path, laps=1)
     assert record.failure is None and record.phase == "done"
+    assert record.events["takeoff"] < record.events["follow"]
     stack.wait_disarmed(timeout_sim_s=10)
     m = stack.metrics(record)
     assert m["completed"], m["failure"]
@@ -74,6 +81,27 @@ def test_my_follower_flies_the_line(quadpath_stack):
     assert truth["armed"][-1] == 0.0 and truth["on_ground"][-1] == 1.0
     top = 3.0 + 6.0 * 0.2 / math.sqrt(2.04)  # the line's end, 3.84 m up; the carrot aims 0.14 m higher
     assert top < -truth["down"].min() < top + 0.3  # measured 4.00 m
+
+
+def test_my_follower_starts_hovering_at_the_path_start(quadpath_stack):
+    """The paper's start: no take-off, the follower takes over at the first samples."""
+    path = build_path("line", {"length_m": 3.0})
+    with pytest.raises(ValueError, match="above the ground"):
+        quadpath_stack(airborne=True, **below_the_start(path))
+    with pytest.raises(ValueError, match="EKF needs the ground start"):
+        quadpath_stack(estimator="ekf", sensors="px4-sitl", **hovering_at_the_start(path))
+    stack = quadpath_stack(**hovering_at_the_start(path))
+    with LockstepClient(stack.api_url) as client:
+        record = client.fly(Carrot(path.for_laps(1), {"carrot_m": 1.0}), path, laps=1, start="hover")
+    assert record.failure is None and record.phase == "done"
+    assert "takeoff" not in record.events and record.events["follow"] <= 0.04 + 1e-9
+    stack.wait_disarmed(timeout_sim_s=20)
+    m = stack.metrics(record)
+    assert m["completed"], m["failure"]
+    assert m["max_distance_m"] < 0.35
+    truth = stack.truth_log()
+    assert truth["on_ground"][0] == 0.0 and -truth["down"][0] == pytest.approx(3.0)
+    assert truth["armed"][-1] == 0.0 and truth["on_ground"][-1] == 1.0
 
 
 def test_a_step_function_in_the_background_and_sim_time_waits(quadpath_stack):

@@ -11,6 +11,7 @@ import time
 from functools import partial
 from pathlib import Path
 
+from guidance.flight_plan import START_GROUND, STARTS
 from guidance.followers import FOLLOWERS, FollowerError
 from guidance.parameters import ParameterError, parse_assignment, read_params_file
 from guidance.registry import MISSION, follower_class
@@ -90,6 +91,9 @@ def build_parser() -> Parser:
                    help="a registered path (quadpath list), module:callable, or mission (default helix)")
     f.add_argument("--laps", type=float,
                    help="laps to fly (default 2 of a periodic path, 1 of an open one; metrics of the last)")
+    f.add_argument("--start", choices=STARTS, default=START_GROUND,
+                   help="take off from the ground below the path start (default), or start hovering at it "
+                        "as the paper's simulations do (no take-off: ~20 simulated s less)")
     f.add_argument("--params", type=Path, metavar="FILE.toml",
                    help="follower parameters (top-level keys, or [common] and a table named after the follower)")
     f.add_argument("--path-set", type=key_value, action="append", default=[], metavar="KEY=VALUE",
@@ -319,7 +323,7 @@ def cmd_fly(args) -> int:
         if args.path != "waypoints":
             return misuse("--waypoints FILE goes with --path waypoints")
         path_set["waypoints"] = str(args.waypoints.resolve())
-    cfg = FlightConfig(follower=args.follower, path=args.path, laps=args.laps or 1.0, wind=args.wind,
+    cfg = FlightConfig(follower=args.follower, path=args.path, laps=args.laps or 1.0, start=args.start, wind=args.wind,
                        seed=args.seed, lockstep=not args.realtime, speed=args.speed, latency_ms=args.latency_ms,
                        airframe=args.airframe, rate_hz=args.rate_hz,
                        follower_params=str(args.params.resolve()) if args.params else None,
@@ -341,7 +345,7 @@ def cmd_fly(args) -> int:
     if not 0.0 <= cfg.battery_charge <= 1.0:
         return misuse("--battery-charge must be within 0..1")
     run_dir = args.out or Path("runs") / f"fly-{cfg.follower.replace(':', '-')}"
-    print(f"quadpath fly: {cfg.follower} on the {cfg.path}, {cfg.laps:g} laps, "
+    print(f"quadpath fly: {cfg.follower} on the {cfg.path}, {cfg.laps:g} laps from {cfg.start}, "
           f"{'lockstep' if cfg.lockstep else 'real time'}, wind {cfg.wind}, sensors {args.sensors}, seed {cfg.seed} "
           f"-> {run_dir}",
           file=sys.stderr, flush=True)
@@ -399,6 +403,7 @@ def check_flight(cfg: FlightConfig, explicit_laps: float | None) -> None:
         load_mission(cfg.mission)  # a bad file fails before anything starts
         load_sensor_profile(cfg.sensors)
         cfg.laps = explicit_laps or 1.0
+        cfg.spawn()  # a mission cannot start hovering
         return
     from guidance.registry import build_path
 
@@ -406,6 +411,7 @@ def check_flight(cfg: FlightConfig, explicit_laps: float | None) -> None:
     cfg.laps = explicit_laps or (2.0 if path.periodic else 1.0)
     cls(path.for_laps(cfg.laps), given, load_airframe(cfg.airframe))  # the follower's own refusals
     load_sensor_profile(cfg.sensors)  # a bad profile fails here, in one line
+    cfg.spawn()  # a hover start below the ground
 
 
 def sensor_profile_argument(text: str) -> str:

@@ -11,13 +11,13 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from guidance.flight_plan import Tolerances
+from guidance.flight_plan import START_GROUND, START_HOVER, STARTS, Tolerances
 from guidance.paths import Path as CoursePath
 from guidance.registry import MISSION, build_path
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME
 from quadpath_interfaces.bus import guidance_status_key, open_session
 from quadpath_interfaces.fleet import DEFAULT_SPACING_M, row_bearing, vehicle_file, vehicle_names
-from quadpath_interfaces.frames import flip, flip_yaw
+from quadpath_interfaces.frames import flip, flip_yaw, flip_z
 from quadpath_interfaces.geodesy import Home
 from quadpath_interfaces.mavlink import SPIN_US
 from quadpath_interfaces.signing import load_key_file
@@ -58,11 +58,22 @@ def settle_tolerances(wind: str, estimator: str) -> Tolerances:
     return Tolerances(settle_distance_m=distance, settle_speed_mps=speed)
 
 
+def check_start(start: str, estimator: str) -> None:
+    """A start the stack can fly.  From a hover only on ground truth: the EKF has no position until
+    its first GPS fix (0.1–0.5 s), and a vehicle held on that garbage lurches (measured: 25° of pitch,
+    1.1 m/s sideways); a ground start lets it converge before arming, as PX4's pre-arm checks do."""
+    if start not in STARTS:
+        raise ValueError(f"a flight starts from one of {', '.join(STARTS)}, not {start!r}")
+    if start == START_HOVER and estimator != "truth":
+        raise ValueError("a hover start flies on ground truth: the EKF needs the ground start to converge")
+
+
 @dataclass
 class FlightConfig:
     follower: str = "nlgl"  # a registered name or module:Class
     path: str = "helix"  # a registered name, module:callable or "mission"
     laps: float = 2.0
+    start: str = START_GROUND  # on the ground below the path start, or hovering at it (guidance.flight_plan)
     wind: str = "none"
     seed: int = 0  # the wind's and the sensors' noise
     sensors: str = "ideal"  # a sensor profile: built-in name or .toml file (sitl.sensor_profile)
@@ -95,14 +106,21 @@ class FlightConfig:
         return build_path(self.path, self.path_set).for_laps(self.laps)
 
     def spawn(self) -> tuple[tuple[float, float, float], float]:
-        """Where the vehicle starts: on the ground below the path start, facing along the path
-        (NED position, yaw deg).  A mission starts at home, below its path's start (guidance.path_choice)."""
+        """Where the vehicle starts: on the ground below the path start or hovering at it, facing along
+        the path (NED position, yaw deg).  A mission starts at home, below its path's start
+        (guidance.path_choice)."""
+        check_start(self.start, self.estimator)
         course = self.course()
         if course is None:
+            if self.start == START_HOVER:
+                raise ValueError("a mission takes off from home: it cannot start hovering")
             return (0.0, 0.0, 0.0), 0.0
-        x, y, _ = course.point(course.gamma_start)
+        x, y, z = course.point(course.gamma_start)
+        if self.start == START_HOVER and z <= 0.0:
+            raise ValueError(f"the path starts at {z:g} m: a hover start needs it above the ground")
         north, east, _ = flip(x, y, 0.0)
-        return (north, east, 0.0), math.degrees(flip_yaw(course.heading(course.gamma_start)))
+        down = flip_z(z) if self.start == START_HOVER else 0.0  # not -0.0: the truth log's header keeps it
+        return (north, east, down), math.degrees(flip_yaw(course.heading(course.gamma_start)))
 
     def names(self) -> list[str]:
         return vehicle_names(self.vehicles, self.vehicle_names)
@@ -117,7 +135,7 @@ def expected_sim_time(cfg: FlightConfig) -> float:
     """Simulated s a flight should take: take-off and settling, the laps at ~0.45 m/s, landing."""
     course = cfg.course()
     lap_m = 20.0 if course is None else course.arc_length(course.gamma_start, course.gamma_start + course.lap_gamma)
-    return 60.0 + cfg.laps * lap_m / 0.45 + 40.0
+    return (60.0 if cfg.start == START_GROUND else 0.0) + cfg.laps * lap_m / 0.45 + 40.0
 
 
 def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | None = None, monitor=None,
@@ -154,7 +172,7 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
     with Stack(run_dir, ports, names=names, spacing_m=cfg.spacing_m, row_bearing_deg=cfg.row_bearing_deg()) as stack:
         sitl = stack.start_sitl("--spawn", f"{north},{east},{down}", "--spawn-yaw-deg", str(yaw_deg),
                                 "--airframe", cfg.airframe, "--wind", cfg.wind, "--seed", str(cfg.seed),
-                                "--sensors", cfg.sensors,
+                                "--sensors", cfg.sensors, *(["--airborne"] if cfg.start == START_HOVER else []),
                                 "--truth-log", str(truth[0] if len(names) == 1 else run_dir / "truth.bin"),
                                 "--summary", str(summary),
                                 "--end-after-disarm", "1.0", "--max-sim-time", str(max_sim),
@@ -178,8 +196,8 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
             stack.start_autopilot(*ap_args, *own, *signing, index=i)
         if mission is not None:
             upload_mission(mission.items(Home()), stack.ports.gcs_remote, signing_key=signing_key)
-        g_args = [*signing, "--follower", cfg.follower, "--path", cfg.path, "--laps", str(cfg.laps), "--airframe",
-                  cfg.airframe, "--max-sim-time", str(max_sim),
+        g_args = [*signing, "--follower", cfg.follower, "--path", cfg.path, "--laps", str(cfg.laps),
+                  "--start", cfg.start, "--airframe", cfg.airframe, "--max-sim-time", str(max_sim),
                   "--follower-timeout", str(cfg.follower_timeout_s), "--answer-delay-ms", str(cfg.answer_delay_ms)]
         g_args += [] if cfg.lockstep else ["--realtime"]
         settle = settle_tolerances(cfg.wind, cfg.estimator)

@@ -16,13 +16,17 @@ ask for it — no conftest, no import::
 The factory
 -----------
 ``quadpath_stack(airframe="table5", wind="none", seed=0, spawn=(0, 0, 0), spawn_yaw_deg=0.0,
-lockstep=True, speed=1.0, latency_ms=0.0, params=None, battery_charge=1.0, gcs_streams="default",
+airborne=False, lockstep=True, speed=1.0, latency_ms=0.0, params=None, battery_charge=1.0, gcs_streams="default",
 wait_client_s=60.0, max_sim_time_s=None, truth_every=5, wall_factor=None, signing_key=None,
 sensors="ideal", estimator="truth", run_dir=None)`` starts ``python -m sitl`` and ``python -m autopilot``
 on free 127.0.0.1 ports (``tools.launch.Stack``) and returns a ``StackHandle``.
 
 * ``spawn`` is north, east, down in metres (MAVLink NED) and ``spawn_yaw_deg`` the NED yaw: put the
-  vehicle on the ground below your path's start, facing along it.
+  vehicle on the ground below your path's start, facing along it.  ``airborne=True``: the vehicle
+  starts hovering there instead (``down`` < 0, motors at hover speed, disarmed), as the paper's
+  simulations start at the path's start; fly it with ``client.fly(..., start="hover")``, which arms it
+  in the air at the first sample and skips the take-off (about 20 simulated seconds less).  Only on
+  ``estimator="truth"``: the EKF needs the ground start to converge.
 * ``lockstep=True`` (default): simulated time waits for every answer of a lockstep client, and the
   autopilot holds it at 0 for up to ``wait_client_s`` wall seconds until one registers (your
   ``LockstepClient``; README, *Lockstep offboard clients*).  ``lockstep=False``: real time × ``speed``,
@@ -375,18 +379,19 @@ def _wait_listening(port: int, proc, wall_timeout_s: float) -> None:
 
 def start_stack(run_dir: Path, *, airframe: str | None = None, wind: str = "none", seed: int = 0,
                 spawn: tuple[float, float, float] = (0.0, 0.0, 0.0), spawn_yaw_deg: float = 0.0,
-                lockstep: bool = True, speed: float = 1.0, latency_ms: float = 0.0,
+                airborne: bool = False, lockstep: bool = True, speed: float = 1.0, latency_ms: float = 0.0,
                 params: dict[str, float] | None = None, battery_charge: float = 1.0, gcs_streams: str = "default",
                 wait_client_s: float = 60.0,
                 max_sim_time_s: float | None = None, truth_every: int = 5, wall_factor: float | None = None,
                 signing_key: str | Path | None = None, sensors: str = "ideal", estimator: str = "truth",
                 log_level: str = "INFO") -> StackHandle:
     """sitl + autopilot on free ports, their logs and truth log in ``run_dir`` (module docstring)."""
+    from guidance.flight_plan import START_GROUND, START_HOVER
     from quadpath_interfaces.airframe import DEFAULT_AIRFRAME
     from quadpath_interfaces.bus import open_session
     from sitl.sensor_profile import load_sensor_profile
     from sitl.wind import check_wind_spec
-    from tools.flight import ESTIMATORS, estimate_params, settle_tolerances
+    from tools.flight import ESTIMATORS, check_start, estimate_params, settle_tolerances
     from tools.launch import Stack
 
     check_wind_spec(wind)  # ValueError naming the spellings (none, paper, constant:N,E[,D], dryden[:W20[,HEADING]])
@@ -398,6 +403,9 @@ def start_stack(run_dir: Path, *, airframe: str | None = None, wind: str = "none
     if gcs_streams not in ("default", "heartbeat"):
         raise ValueError(f"gcs_streams must be 'default' or 'heartbeat', not {gcs_streams!r}")
     north, east, down = (float(v) for v in spawn)
+    if airborne and not down < 0.0:
+        raise ValueError(f"an airborne start needs the spawn above the ground (down < 0), not down={down:g}")
+    check_start(START_HOVER if airborne else START_GROUND, estimator)
     airframe = airframe or DEFAULT_AIRFRAME
     if wall_factor is None:
         wall_factor = 10.0 if lockstep else 3.0 / speed
@@ -410,7 +418,8 @@ def start_stack(run_dir: Path, *, airframe: str | None = None, wind: str = "none
         sitl = stack.start_sitl("--spawn", f"{north},{east},{down}", "--spawn-yaw-deg", str(spawn_yaw_deg),
                                 "--airframe", airframe, "--wind", wind, "--seed", str(int(seed)),
                                 "--truth-log", str(run_dir / "truth.bin"), "--summary", str(run_dir / "sitl.json"),
-                                "--truth-every", str(int(truth_every)), "--sensors", str(sensors), *limits, *mode)
+                                "--truth-every", str(int(truth_every)), "--sensors", str(sensors),
+                                *(["--airborne"] if airborne else []), *limits, *mode)
         ap_args = ["--airframe", airframe, "--param", f"QP_LINK_LAT_MS={latency_ms}", "--tlog",
                    str(run_dir / "gcs.tlog"), "--gcs-streams", gcs_streams, "--battery-charge", str(battery_charge),
                    *estimate_params(estimator, str(sensors))]  # before the user's own params: theirs win
