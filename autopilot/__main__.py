@@ -70,6 +70,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="charge of the battery at start, 0..1 (e.g. just above a failsafe threshold)")
     ap.add_argument("--lockstep-wait-client", type=float, default=0.0, metavar="S",
                     help="hold simulated time at 0 until a lockstep client registers (at most S wall s)")
+    ap.add_argument("--end-with-client", action="store_true",
+                    help="when the lockstep client leaves (its flight done), ask the simulator to end the run "
+                         "after that tick (HIL_ACTUATOR_CONTROLS flag RUN_OVER): quadpath fly --finish hover")
     ap.add_argument("--lockstep-timeout", type=float, default=2.0, metavar="S",
                     help="wall seconds to wait for a lockstep answer before dropping the client")
     ap.add_argument("--ground-truth-hz", type=float, default=10.0,
@@ -145,7 +148,7 @@ def main(argv=None) -> int:
                           ground_truth_hz=args.ground_truth_hz, session=session, vehicle=args.vehicle,
                           spin_s=args.spin_us * 1e-6, signing_key=signing_key, signing_key_file=args.signing_key,
                           realtime_sim=args.realtime_sim, battery_charge=args.battery_charge,
-                          estimate_log=args.estimate_log)
+                          estimate_log=args.estimate_log, end_with_client=args.end_with_client)
 
     def stop(signum, _frame):
         log.info("signal %d: stopping", signum)

@@ -28,6 +28,7 @@ from typing import NamedTuple
 from autopilot.commander import Commander
 from autopilot.estimator import Estimate
 from autopilot.links import Ids, Link
+from autopilot.lockstep import CLIENT_FINISHED, CLIENT_LEFT
 from autopilot.mission import MissionRunner
 from autopilot.telemetry import OnDemand
 from quadpath_interfaces.frames import flip_xy, flip_yaw
@@ -345,5 +346,5 @@ class CommandHandler:
             if not (c.given(2) and c.given(3)) or int(c.p(2)) != M.MAVLINK_MSG_ID_ODOMETRY or c.p(3) <= 0:
                 return Answer(DENIED)
             return Answer(self.lockstep.register(c.link, c.address, int(c.p(3))))
-        self.lockstep.unregister("client left")
+        self.lockstep.unregister(CLIENT_FINISHED if c.given(4) and c.p(4) >= 0.5 else CLIENT_LEFT)
         return Answer(ACCEPTED)

@@ -30,7 +30,7 @@ from autopilot.commands import CommandHandler, Instant, LockstepControl
 from autopilot.estimator import estimate_row, make_estimator
 from autopilot.failsafes import Failsafes
 from autopilot.links import Ids, Link
-from autopilot.lockstep import LOCKSTEP_COUNTS, SAMPLE_RESEND_S, LockstepClient
+from autopilot.lockstep import CLIENT_FINISHED, LOCKSTEP_COUNTS, SAMPLE_RESEND_S, LockstepClient
 from autopilot.mission import MissionRunner
 from autopilot.mission_transfer import MissionTransfer
 from autopilot.mixer import ThrustTorqueAllocator
@@ -45,7 +45,15 @@ from quadpath_interfaces.bus import autopilot_status_key
 from quadpath_interfaces.codec import messages as F
 from quadpath_interfaces.estimate_log import EstimateLogWriter
 from quadpath_interfaces.geodesy import Home
-from quadpath_interfaces.mavlink import CMD_LOCKSTEP_CLIENT, COMP_SIMULATOR, SocketWaiter, UdpEndpoint, mavlink
+from quadpath_interfaces.mavlink import (
+    CMD_LOCKSTEP_CLIENT,
+    COMP_SIMULATOR,
+    HIL_FLAG_LOCKSTEP,
+    HIL_FLAG_RUN_OVER,
+    SocketWaiter,
+    UdpEndpoint,
+    mavlink,
+)
 from quadpath_interfaces.signing import SigningKey
 from quadpath_interfaces.tick_costs import TickCosts
 
@@ -71,7 +79,8 @@ class FlightController:
                  system_id: int = 1, lockstep_wait_s: float = 0.0, lockstep_timeout_s: float = 2.0,
                  ground_truth_hz: float = 10.0, session=None, vehicle: str = "quad", spin_s: float = 0.0,
                  signing_key: SigningKey | None = None, signing_key_file: Path | None = None,
-                 realtime_sim: bool = False, battery_charge: float = 1.0, estimate_log: Path | None = None):
+                 realtime_sim: bool = False, battery_charge: float = 1.0, estimate_log: Path | None = None,
+                 end_with_client: bool = False):
         self.airframe = airframe
         self.params = params
         self.home = home
@@ -79,6 +88,8 @@ class FlightController:
         self.links = links
         self.ids = Ids(system_id, M.MAV_COMP_ID_AUTOPILOT1)
         self.lockstep_wait_s = lockstep_wait_s
+        self.end_with_client = end_with_client  # a lockstep client that leaves ends the run (HIL_FLAG_RUN_OVER)
+        self.run_over = False
         self.lockstep_timeout_s = lockstep_timeout_s
         self.ground_truth_hz = ground_truth_hz
         self.costs = TickCosts(ACTIVITIES)  # wall time per activity of the loop, for quadpath bench
@@ -201,6 +212,9 @@ class FlightController:
             self._lockstep_counts[key] += getattr(client, key)
         for msg in client.drain():
             self._handle(link, msg, client.address)
+        if self.end_with_client and reason == CLIENT_FINISHED and not self.run_over:
+            self.run_over = True  # from this tick on the actuator messages ask the simulator to end the run
+            log.info("the lockstep client finished its flight at t=%.3f s: the run ends", self.t)
 
     def _wait_for_answers(self, tick_us: int) -> None:
         client, link = self.lockstep, self._lockstep_link
@@ -361,7 +375,8 @@ class FlightController:
         self.motor_percent = self._motors(demand, dt)
         controls = [m / 100.0 for m in self.motor_percent] + [0.0] * 12
         mode_flags = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if self.commander.armed else 0)
-        self._last_actuators = F.MAVLink_hil_actuator_controls_message(t_us, controls, mode_flags, 1)
+        hil_flags = HIL_FLAG_LOCKSTEP | (HIL_FLAG_RUN_OVER if self.run_over else 0)
+        self._last_actuators = F.MAVLink_hil_actuator_controls_message(t_us, controls, mode_flags, hil_flags)
         costs.mark("control")
         self.hil.send(self._last_actuators)
         costs.mark("actuators")

@@ -31,6 +31,11 @@ LOCKSTEP_COUNTS = ("answered", "misses", "resends", "duplicates")
 
 ANSWER_TYPES = ("SET_POSITION_TARGET_LOCAL_NED", "SET_ACTUATOR_CONTROL_TARGET")
 
+#: why a client is gone when it unregistered itself (CMD_LOCKSTEP_CLIENT 0), and when it said, leaving,
+#: that its flight is over and the run may end (param4 1)
+CLIENT_LEFT = "client left"
+CLIENT_FINISHED = "client finished its flight"
+
 
 def answer_stamp_us(msg) -> int | None:
     """The sample time an answer refers to, in µs (SET_POSITION_TARGET carries ms)."""

@@ -13,7 +13,16 @@ import sys
 import time
 from pathlib import Path
 
-from guidance.flight_plan import START_GROUND, STARTS, PathFlight, Phase, Tolerances, flight_record
+from guidance.flight_plan import (
+    FINISH_LAND,
+    FINISHES,
+    START_GROUND,
+    STARTS,
+    PathFlight,
+    Phase,
+    Tolerances,
+    flight_record,
+)
 from guidance.followers.base import FollowerError
 from guidance.offboard import LinkLost, OffboardLink
 from guidance.parameters import ParameterError, parse_assignment, read_params_file
@@ -44,6 +53,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--start", choices=STARTS, default=START_GROUND,
                     help="take off from the ground (default), or take over a vehicle the simulator placed "
                          "hovering at the path start (sitl --airborne)")
+    ap.add_argument("--finish", choices=FINISHES, default=FINISH_LAND,
+                    help="after the laps: land and disarm (default), or end the flight there, hovering "
+                         "(with an autopilot started --end-with-client the run ends with it)")
     ap.add_argument("--rate-hz", type=float, help="follower rate (default: the follower's own, 50 or 250 Hz)")
     ap.add_argument("--params", type=Path, help="follower parameter file (TOML: top-level keys, or "
                                                 "[common] and a table named after the follower)")
@@ -146,7 +158,8 @@ def fly(args, link: OffboardLink, session, cls, given: dict, airframe, stopping:
             link.register_lockstep(interval_us)
         watchdog = CallWatchdog(args.follower_timeout, lambda what, s: abandon(args, link, flight, what, s))
         tolerances = Tolerances(settle_distance_m=args.settle_distance_m, settle_speed_mps=args.settle_speed_mps)
-        flight = PathFlight(link, follower, args.laps, tolerances, watchdog=watchdog, start=args.start)
+        flight = PathFlight(link, follower, args.laps, tolerances, watchdog=watchdog, start=args.start,
+                            finish=args.finish)
         log.info("flying %s on the %s, %g laps from %s, follower at %g Hz, %s", args.follower, args.path,
                  args.laps, args.start, follower.rate_hz, "lockstep" if args.lockstep else "real time")
         next_status = 0.0

@@ -10,6 +10,10 @@ motors at hover speed, as the paper's §5 simulations begin):
 
 The forced arm rides in the answer to the very first sample with the hold setpoint that closes it, so
 the autopilot holds the vehicle from its first control tick and OFFBOARD finds its setpoints streaming.
+With ``finish="hover"`` the flight is done at the sample that completes the laps: its answer holds
+the vehicle where it is and leaves lockstep, and an autopilot started with ``--end-with-client``
+then asks the simulator to end the run at that tick (quadpath_interfaces.mavlink.HIL_FLAG_RUN_OVER):
+no landing, and the run still ends at a determined simulated instant.
 
 Every decision is taken at a sample, from the sample and what the autopilot said before it, and every
 command rides in the answer to a sample: so in lockstep the whole flight happens at the same simulated
@@ -51,6 +55,9 @@ LAND_COMMAND = (M.MAV_CMD_NAV_LAND, 0, 0, 0, NAN, NAN, NAN, NAN)
 START_GROUND, START_HOVER = "ground", "hover"
 #: where a flight begins: on the ground below the path start, or hovering at it
 STARTS = (START_GROUND, START_HOVER)
+FINISH_LAND, FINISH_HOVER = "land", "hover"
+#: how it ends after the laps: land and disarm, or just there, hovering (the run ends with the flight)
+FINISHES = (FINISH_LAND, FINISH_HOVER)
 
 
 class Phase(Enum):
@@ -73,11 +80,13 @@ IMMEDIATE = (Phase.FOLLOW, Phase.LAND, Phase.DISARM)
 
 class Answer(NamedTuple):
     """What answers one sample: messages, then the setpoint that closes the batch (None: no answer at
-    all); ``last`` carries the lockstep unregistration with it."""
+    all); ``last`` carries the lockstep unregistration with it, ``run_over`` says in it that the
+    flight is over and the run may end (a hover finish)."""
 
     messages: list
     setpoint: object | None
     last: bool = False
+    run_over: bool = False
 
 
 def reaches_time_limit(t: float, interval_s: float, limit_s: float) -> bool:
@@ -145,11 +154,14 @@ class CommandSender:
 
 class PathFlight:
     def __init__(self, link: OffboardLink, follower: Follower, laps: float, tolerances: Tolerances | None = None,
-                 watchdog=None, start: str = START_GROUND):
+                 watchdog=None, start: str = START_GROUND, finish: str = FINISH_LAND):
         if start not in STARTS:
             raise ValueError(f"a flight starts from one of {', '.join(STARTS)}, not {start!r}")
+        if finish not in FINISHES:
+            raise ValueError(f"a flight finishes with one of {', '.join(FINISHES)}, not {finish!r}")
         self.link = link
         self.start_from = start
+        self.finish_with = finish
         self.follower = follower
         self.path = follower.path
         self.tol = tolerances or Tolerances()
@@ -287,6 +299,10 @@ class PathFlight:
             setpoint = self.follow(state)
         except FollowerFault as fault:
             return self._give_up(state, out, str(fault))
+        if self.follower.gamma >= self.stop_gamma and self.finish_with == FINISH_HOVER:
+            self._hold = PositionYaw(state.x, state.y, state.z, state.psi)
+            self._enter(Phase.DONE, state.t)
+            return Answer(out, self._hold, last=True, run_over=True)
         if self.follower.gamma >= self.stop_gamma:
             self._hold = PositionYaw(state.x, state.y, state.z, state.psi)
             self._enter(Phase.LAND, state.t)

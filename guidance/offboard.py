@@ -282,26 +282,28 @@ class OffboardLink:
         self.endpoint.send_all(out, max_datagram=65000)
         self._last_answer = (stamp_us, out)
 
-    def reply(self, state: VehicleState, messages: list, setpoint, last: bool = False) -> None:
+    def reply(self, state: VehicleState, messages: list, setpoint, last: bool = False, run_over: bool = False) -> None:
         """Answer a sample (``setpoint`` None: send ``messages`` alone, answering nothing)."""
         if setpoint is None:
             if messages:
                 self.endpoint.send_all(messages, max_datagram=65000)
         elif last:
-            self.leave_lockstep(state, messages, setpoint)
+            self.leave_lockstep(state, messages, setpoint, run_over=run_over)
         else:
             self.answer(state, messages, setpoint)
 
     def leave_lockstep(self, state: VehicleState, messages: list, setpoint,
-                       confirm_s: float = LEAVE_CONFIRM_S) -> None:
+                       confirm_s: float = LEAVE_CONFIRM_S, run_over: bool = False) -> None:
         """The last answer.  In lockstep it carries the unregistration (the autopilot applies it on
         arrival), and the client stays until the autopilot acknowledges it, answering the sample
-        again if it comes again (that answer was lost), for up to ``confirm_s`` of wall time."""
+        again if it comes again (that answer was lost), for up to ``confirm_s`` of wall time.
+        ``run_over``: the flight is over and the run may end with it (CMD_LOCKSTEP_CLIENT param4)."""
         if not self.lockstep:
             self.answer(state, list(messages), setpoint)
             return
         self.status.acks.pop(CMD_LOCKSTEP_CLIENT, None)  # the registration's
-        self.answer(state, [*messages, self.command_message(CMD_LOCKSTEP_CLIENT, 0)], setpoint)
+        leave = self.command_message(CMD_LOCKSTEP_CLIENT, 0, 0, 0, 1.0 if run_over else 0.0)
+        self.answer(state, [*messages, leave], setpoint)
         if not self._await_unregistration(time.perf_counter() + confirm_s):
             log.warning("the autopilot did not acknowledge the lockstep unregistration within %.1f s", confirm_s)
         self.lockstep = False

@@ -30,10 +30,21 @@ MAX_DATAGRAMS_PER_READ = 64  # per receive call; a flood must not keep a program
 #: param1 = 1 register / 0 unregister, param2 = message id the client answers (e.g. ODOMETRY 331),
 #: param3 = that message's interval in µs.  While registered, each such sample must be answered by
 #: a setpoint carrying the sample's timestamp before the autopilot passes the tick it is due at.
+#: An unregistration with param4 = 1 says the client's flight is over and the run may end with it
+#: (an autopilot started with --end-with-client then sets HIL_FLAG_RUN_OVER).
 CMD_LOCKSTEP_CLIENT = mavlink.MAV_CMD_USER_1
 
 #: COMPONENT_ARM_DISARM param2 that forces arming or disarming (PX4 and ArduPilot: skip the checks).
 FORCE_ARM_MAGIC = 21196
+
+#: HIL_ACTUATOR_CONTROLS.flags: PX4's LOCKSTEP bit, and quadpath's own RUN_OVER (a bit far above
+#: MAVLink's): an autopilot started with --end-with-client sets it from the tick its lockstep client
+#: left saying its flight is over (CMD_LOCKSTEP_CLIENT 0 with param4 1: ``quadpath fly --finish
+#: hover``); the simulator takes that step and ends the run once every vehicle's autopilot has asked,
+#: so the run ends at a determined instant.  A client that leaves after a fault does not ask: the
+#: autopilot's failsafe still lands the vehicle.
+HIL_FLAG_LOCKSTEP = 1
+HIL_FLAG_RUN_OVER = 1 << 32
 
 STATUSTEXT_CHUNK = 50  # characters of STATUSTEXT.text; longer texts travel in chunks (MAVLink 2 id, chunk_seq)
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from quadpath_interfaces.mavlink import SocketWaiter, UdpEndpoint, mavlink
+from quadpath_interfaces.mavlink import HIL_FLAG_RUN_OVER, SocketWaiter, UdpEndpoint, mavlink
 from quadpath_interfaces.tick_costs import TickCosts
 from sitl.sensors import SensorSuite
 from sitl.separation import SeparationMonitor
@@ -96,6 +96,7 @@ class Vehicle:
     ground_truth_every: int = 1  # HIL_STATE_QUATERNION every step unless the autopilot asks otherwise
     was_armed: bool = False
     disarmed_at: float | None = None
+    run_over: bool = False  # its autopilot's last actuator message asked to end the run (HIL_FLAG_RUN_OVER)
     autopilot_seen: bool = False
     heard_wall: float = 0.0  # the last datagram from its autopilot (wall clock)
     heartbeat_wall: float = 0.0  # its last HEARTBEAT
@@ -229,6 +230,7 @@ class HilServer:
                 armed = bool(reply.mode & ARMED_FLAG)
                 sim.apply_actuators(reply.controls, armed)
                 self._track_arming(v, armed)
+                v.run_over = bool(reply.flags & HIL_FLAG_RUN_OVER)
                 return True
             now = time.perf_counter()
             if now - sent >= self.reply_timeout:
@@ -355,6 +357,9 @@ class HilServer:
             self.paused = True
         if lim.max_sim_time_s is not None and t >= lim.max_sim_time_s - 1e-9:
             log.info("simulated time limit %.1f s reached", lim.max_sim_time_s)
+            self.finished = True
+        if all(v.run_over for v in self.vehicles):  # every autopilot's client has flown its flight
+            log.info("run ends: every autopilot asked to end it (t = %.3f s)", t)
             self.finished = True
         if lim.end_after_disarm_s is not None:  # every vehicle that was armed has disarmed (one: that one)
             disarmed = [v.disarmed_at for v in self.vehicles if v.was_armed]

@@ -37,7 +37,8 @@ WALL_KEYS = {"wall_time_s", "realtime_factor", "run_dir", "physics_us_per_step",
 
 
 def test_three_vehicles_fly_each_exactly_as_one_alone(tmp_path):
-    alone_cfg = FlightConfig(follower="nlgl", path="helix", laps=0.05, start="hover", gcs_streams=False)
+    alone_cfg = FlightConfig(follower="nlgl", path="helix", laps=0.05, start="hover", finish="hover",
+                             gcs_streams=False)
     alone = fly(alone_cfg, tmp_path / "alone")
     assert alone["completed"], alone.get("failure")
     fleet_cfg = replace(alone_cfg, vehicles=3)

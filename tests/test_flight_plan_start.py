@@ -1,5 +1,6 @@
-"""The flight plan's two starts (guidance.flight_plan.PathFlight): from the ground, and from a hover at
-the path's start, driven sample by sample with a stand-in for the autopilot's side of the link."""
+"""The flight plan's two starts and two finishes (guidance.flight_plan.PathFlight): from the ground or
+from a hover at the path's start, landing or hovering at its end, driven sample by sample with a
+stand-in for the autopilot's side of the link."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import math
 
 import pytest
 
-from guidance.flight_plan import START_HOVER, PathFlight, Phase
+from guidance.flight_plan import FINISH_HOVER, START_HOVER, PathFlight, Phase
 from guidance.followers.carrot import CarrotChasing as Carrot
 from guidance.offboard import OffboardLink, VehicleStatus
 from guidance.paths.helix import Helix
@@ -95,10 +96,45 @@ def test_a_ground_start_sets_the_take_off_altitude_and_arms_unforced():
     assert commands(fourth.messages)[0][0] == M.MAV_CMD_NAV_TAKEOFF
 
 
+def fly_to_the_end(finish: str) -> tuple[PathFlight, list]:
+    """A hover start on a sliver of the helix (0.002 laps, 3.8 cm of arc), the vehicle moving along it."""
+    course = Helix().for_laps(0.002)
+    link = AutopilotSide()
+    flight = PathFlight(link, Carrot(course, {}), laps=0.002, start=START_HOVER, finish=finish)
+    answers = []
+    for k in range(40):
+        x, y, z = course.point(course.gamma_start + k * 0.0005)
+        answers.append(flight.step(hovering_at(course, k * DT)._replace(x=x, y=y, z=z)))
+        link.accept(answers[-1].messages)
+        if flight.phase not in (Phase.ARM, Phase.OFFBOARD, Phase.FOLLOW):
+            break
+    return flight, answers
+
+
+def test_a_hover_finish_ends_the_flight_at_the_sample_that_completes_the_laps():
+    flight, answers = fly_to_the_end(FINISH_HOVER)
+    assert flight.phase == Phase.DONE and flight.failure is None
+    last = answers[-1]
+    assert last.last and isinstance(last.setpoint, PositionYaw)  # hold there, and leave lockstep ...
+    assert last.run_over  # ... saying the flight is over (CMD_LOCKSTEP_CLIENT 0, param4 1)
+    assert not any(c[0] == M.MAV_CMD_NAV_LAND for a in answers for c in commands(a.messages))
+    assert flight.follower.gamma >= flight.stop_gamma
+    assert flight.log.events["done"] == pytest.approx((len(answers) - 1) * DT)
+    assert "land" not in flight.log.events
+
+
+def test_a_landing_finish_commands_the_landing_at_that_sample():
+    flight, answers = fly_to_the_end("land")
+    assert flight.phase == Phase.LAND and not answers[-1].last and not answers[-1].run_over
+    assert any(c[0] == M.MAV_CMD_NAV_LAND for c in commands(answers[-1].messages))
+
+
 def test_an_unknown_start_is_refused():
     course = Helix().for_laps(1)
     with pytest.raises(ValueError, match="ground, hover"):
         PathFlight(AutopilotSide(), Carrot(course, {}), laps=1, start="air")
+    with pytest.raises(ValueError, match="land, hover"):
+        PathFlight(AutopilotSide(), Carrot(course, {}), laps=1, finish="crash")
     assert math.isfinite(course.lap_gamma)
 
 

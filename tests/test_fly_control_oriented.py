@@ -15,7 +15,7 @@ pytestmark = pytest.mark.integration
     ("feedback-linearisation", {"theta_dot_row", "yaw_rate_reference", "speed_reference"}),
 ])
 def test_two_helix_laps_far_inside_the_paper(follower, variants, run_dir):
-    m = fly(FlightConfig(follower=follower, laps=2, start="hover", latency_ms=0.0), run_dir)
+    m = fly(FlightConfig(follower=follower, laps=2, start="hover", finish="hover", latency_ms=0.0), run_dir)
     assert m["completed"], m.get("failure")
     assert m["follower_rate_hz"] == 250.0
     assert m["mean_distance_m"] < 0.005  # drag-free plant: far better than the paper's 1.6 / 7.8 mm

@@ -25,10 +25,11 @@ PAPER_LAP_S = 40.38
 PAPER_SPEED = 0.4897
 
 
-# NLGL from a hover at the path's start, as the paper's simulations begin; Carrot takes off from the ground
-@pytest.mark.parametrize(("follower", "start"), [("nlgl", "hover"), ("carrot", "ground")])
-def test_two_helix_laps_match_the_paper(follower, start, run_dir):
-    m = fly(FlightConfig(follower=follower, laps=2, start=start), run_dir)
+# NLGL from a hover at the path's start to a hover at its end, as the paper's simulations fly; Carrot
+# takes off from the ground and lands, as a real vehicle does
+@pytest.mark.parametrize(("follower", "start", "finish"), [("nlgl", "hover", "hover"), ("carrot", "ground", "land")])
+def test_two_helix_laps_match_the_paper(follower, start, finish, run_dir):
+    m = fly(FlightConfig(follower=follower, laps=2, start=start, finish=finish), run_dir)
     assert m["completed"], m.get("failure")
     assert len(m["laps"]) == 2
     assert m["mean_distance_m"] < 0.03  # paper: ~0.02 m
@@ -42,7 +43,6 @@ def test_two_helix_laps_match_the_paper(follower, start, run_dir):
                 "compute_us_mean", "sim_time_s", "wall_time_s", "realtime_factor", "lockstep", "seed"):
         assert key in m
     truth = TruthLog.read(run_dir / "truth.bin")
-    assert truth["armed"][-1] == 0.0 and truth["on_ground"][-1] == 1.0  # landed and disarmed
     events = m["events_s"]
     if start == "hover":  # placed at the path start (3, 0, 3), hovering; taken over at once, no take-off
         assert (truth["north"][0], truth["east"][0], truth["down"][0]) == (3.0, 0.0, -3.0)
@@ -52,6 +52,12 @@ def test_two_helix_laps_match_the_paper(follower, start, run_dir):
         assert "takeoff" not in events and "settle" not in events and events["follow"] <= 0.04 + 1e-9
     else:
         assert truth["on_ground"][0] == 1.0 and events["takeoff"] < events["settle"] < events["follow"]
+    if finish == "hover":  # the run ended at the answer that completed the laps, in the air, armed
+        assert "land" not in events and truth["t"][-1] == pytest.approx(events["done"], abs=1e-9)
+        assert truth["armed"][-1] == 1.0 and -truth["down"][-1] > 14.0  # two laps of the helix climb 12.6 m
+        assert m["sim_time_s"] == pytest.approx(events["done"] + 0.004, abs=1e-6)  # one HIL step past it
+    else:
+        assert truth["armed"][-1] == 0.0 and truth["on_ground"][-1] == 1.0  # landed and disarmed
 
 
 @pytest.mark.timeout(900)  # three flights, one of them beside a busy core

@@ -64,8 +64,10 @@ def check_failed_safely(m: dict, run_dir: Path, why: str) -> None:
     ("tests.plugins.faulty:Hangs", "faulty-hangs.update() hung: no return within 0.5 s"),
 ], ids=["nan", "wrong-type", "hangs"])
 def test_a_faulty_follower_ends_the_flight_safely(follower, why, run_dir):
+    # a hover finish ends the run with a flight that is over; a failed one leaves lockstep without
+    # saying so, and the autopilot's failsafe lands the vehicle all the same
     cfg = FlightConfig(follower=follower, path="line", laps=1, path_set=dict(SHORT_LINE), start="hover",
-                       follower_timeout_s=0.5, gcs_streams=False)
+                       finish="hover", follower_timeout_s=0.5, gcs_streams=False)
     m = fly(cfg, run_dir)
     check_failed_safely(m, run_dir, why)
 

@@ -192,7 +192,7 @@ def test_unknown_and_out_of_range_parameters_are_refused(bad):
 def test_one_helix_lap_over_the_link(run_dir):
     from tools.flight import FlightConfig, fly
 
-    m = fly(FlightConfig(follower="guidance.followers.mpc:Mpc", laps=1, start="hover"), run_dir)
+    m = fly(FlightConfig(follower="guidance.followers.mpc:Mpc", laps=1, start="hover", finish="hover"), run_dir)
     assert m["completed"], m.get("failure")
     # the first lap, from hover at the path start: measured 0.0254 m mean, 0.204 m max, 1.9° (2-lap flight)
     assert m["mean_distance_m"] < 0.04

@@ -118,12 +118,14 @@ def test_ground_truth_flies_noisy_sensors_as_it_flies_ideal_ones(run_dir):
     by QP_VEL_KD/(QP_VEL_KP·QP_POS_KP)·b (0.31 s²·b: ~6 cm at its σ), beyond the guidance's 5 cm
     settle tolerance: seed 1 failed "did not settle".  Now the noisy flight is the ideal one but for
     HIL_STATE_QUATERNION's 1 mG resolution."""
-    noisy = fly(FlightConfig(follower="nlgl", path="helix", laps=0.2, start="hover", sensors="px4-sitl", seed=1),
+    noisy = fly(FlightConfig(follower="nlgl", path="helix", laps=0.2, start="hover", finish="hover",
+                            sensors="px4-sitl", seed=1),
                 run_dir / "noisy")
     assert noisy["completed"], noisy.get("failure")
     sensors = noisy["sensors"]
     assert (sensors["name"], sensors["seed"]) == ("px4-sitl", 1)
     assert sensors["accelerometer"]["turn_on_bias_sigma"] == 0.196
-    ideal = fly(FlightConfig(follower="nlgl", path="helix", laps=0.2, start="hover", seed=1), run_dir / "ideal")
+    ideal = fly(FlightConfig(follower="nlgl", path="helix", laps=0.2, start="hover", finish="hover", seed=1),
+                run_dir / "ideal")
     assert noisy["laps"][0]["mean_distance_m"] == pytest.approx(ideal["laps"][0]["mean_distance_m"], abs=1e-3)
     assert noisy["laps"][0]["lap_time_s"] == pytest.approx(ideal["laps"][0]["lap_time_s"], abs=0.05)

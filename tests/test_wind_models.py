@@ -119,7 +119,7 @@ def test_a_dryden_run_is_a_function_of_its_seed_and_the_force_follows_the_air():
 
 @pytest.mark.integration
 def test_a_short_flight_in_dryden_turbulence_logs_the_air_and_names_the_model(run_dir):
-    m = fly(FlightConfig(follower="nlgl", laps=0.1, start="hover", wind="dryden:5", seed=3), run_dir)
+    m = fly(FlightConfig(follower="nlgl", laps=0.1, start="hover", finish="hover", wind="dryden:5", seed=3), run_dir)
     assert m["completed"], m.get("failure")
     assert m["wind"]["model"] == "dryden" and m["wind"]["w20_mps"] == 5.0 and m["wind"]["seed"] == 3
     truth = TruthLog.read(run_dir / "truth.bin")

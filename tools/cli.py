@@ -11,7 +11,7 @@ import time
 from functools import partial
 from pathlib import Path
 
-from guidance.flight_plan import START_GROUND, STARTS
+from guidance.flight_plan import FINISH_LAND, FINISHES, START_GROUND, STARTS
 from guidance.followers import FOLLOWERS, FollowerError
 from guidance.parameters import ParameterError, parse_assignment, read_params_file
 from guidance.registry import MISSION, follower_class
@@ -94,6 +94,8 @@ def build_parser() -> Parser:
     f.add_argument("--start", choices=STARTS, default=START_GROUND,
                    help="take off from the ground below the path start (default), or start hovering at it "
                         "as the paper's simulations do (no take-off: ~20 simulated s less)")
+    f.add_argument("--finish", choices=FINISHES, default=FINISH_LAND,
+                   help="after the laps: land and disarm (default), or end the run there, hovering (no landing)")
     f.add_argument("--params", type=Path, metavar="FILE.toml",
                    help="follower parameters (top-level keys, or [common] and a table named after the follower)")
     f.add_argument("--path-set", type=key_value, action="append", default=[], metavar="KEY=VALUE",
@@ -323,7 +325,8 @@ def cmd_fly(args) -> int:
         if args.path != "waypoints":
             return misuse("--waypoints FILE goes with --path waypoints")
         path_set["waypoints"] = str(args.waypoints.resolve())
-    cfg = FlightConfig(follower=args.follower, path=args.path, laps=args.laps or 1.0, start=args.start, wind=args.wind,
+    cfg = FlightConfig(follower=args.follower, path=args.path, laps=args.laps or 1.0, start=args.start,
+                       finish=args.finish, wind=args.wind,
                        seed=args.seed, lockstep=not args.realtime, speed=args.speed, latency_ms=args.latency_ms,
                        airframe=args.airframe, rate_hz=args.rate_hz,
                        follower_params=str(args.params.resolve()) if args.params else None,
@@ -345,7 +348,7 @@ def cmd_fly(args) -> int:
     if not 0.0 <= cfg.battery_charge <= 1.0:
         return misuse("--battery-charge must be within 0..1")
     run_dir = args.out or Path("runs") / f"fly-{cfg.follower.replace(':', '-')}"
-    print(f"quadpath fly: {cfg.follower} on the {cfg.path}, {cfg.laps:g} laps from {cfg.start}, "
+    print(f"quadpath fly: {cfg.follower} on the {cfg.path}, {cfg.laps:g} laps from {cfg.start} to {cfg.finish}, "
           f"{'lockstep' if cfg.lockstep else 'real time'}, wind {cfg.wind}, sensors {args.sensors}, seed {cfg.seed} "
           f"-> {run_dir}",
           file=sys.stderr, flush=True)

@@ -11,7 +11,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from guidance.flight_plan import START_GROUND, START_HOVER, STARTS, Tolerances
+from guidance.flight_plan import FINISH_HOVER, FINISH_LAND, FINISHES, START_GROUND, START_HOVER, STARTS, Tolerances
 from guidance.paths import Path as CoursePath
 from guidance.registry import MISSION, build_path
 from quadpath_interfaces.airframe import DEFAULT_AIRFRAME
@@ -58,12 +58,14 @@ def settle_tolerances(wind: str, estimator: str) -> Tolerances:
     return Tolerances(settle_distance_m=distance, settle_speed_mps=speed)
 
 
-def check_start(start: str, estimator: str) -> None:
+def check_start(start: str, estimator: str, finish: str = FINISH_LAND) -> None:
     """A start the stack can fly.  From a hover only on ground truth: the EKF has no position until
     its first GPS fix (0.1–0.5 s), and a vehicle held on that garbage lurches (measured: 25° of pitch,
     1.1 m/s sideways); a ground start lets it converge before arming, as PX4's pre-arm checks do."""
     if start not in STARTS:
         raise ValueError(f"a flight starts from one of {', '.join(STARTS)}, not {start!r}")
+    if finish not in FINISHES:
+        raise ValueError(f"a flight finishes with one of {', '.join(FINISHES)}, not {finish!r}")
     if start == START_HOVER and estimator != "truth":
         raise ValueError("a hover start flies on ground truth: the EKF needs the ground start to converge")
 
@@ -74,6 +76,7 @@ class FlightConfig:
     path: str = "helix"  # a registered name, module:callable or "mission"
     laps: float = 2.0
     start: str = START_GROUND  # on the ground below the path start, or hovering at it (guidance.flight_plan)
+    finish: str = FINISH_LAND  # land and disarm after the laps, or end the run there, hovering
     wind: str = "none"
     seed: int = 0  # the wind's and the sensors' noise
     sensors: str = "ideal"  # a sensor profile: built-in name or .toml file (sitl.sensor_profile)
@@ -109,7 +112,7 @@ class FlightConfig:
         """Where the vehicle starts: on the ground below the path start or hovering at it, facing along
         the path (NED position, yaw deg).  A mission starts at home, below its path's start
         (guidance.path_choice)."""
-        check_start(self.start, self.estimator)
+        check_start(self.start, self.estimator, self.finish)
         course = self.course()
         if course is None:
             if self.start == START_HOVER:
@@ -135,7 +138,8 @@ def expected_sim_time(cfg: FlightConfig) -> float:
     """Simulated s a flight should take: take-off and settling, the laps at ~0.45 m/s, landing."""
     course = cfg.course()
     lap_m = 20.0 if course is None else course.arc_length(course.gamma_start, course.gamma_start + course.lap_gamma)
-    return (60.0 if cfg.start == START_GROUND else 0.0) + cfg.laps * lap_m / 0.45 + 40.0
+    take_off = 60.0 if cfg.start == START_GROUND else 0.0
+    return take_off + cfg.laps * lap_m / 0.45 + (40.0 if cfg.finish == FINISH_LAND else 0.0)
 
 
 def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | None = None, monitor=None,
@@ -182,6 +186,8 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
                    str(cfg.spin_us)]
         if cfg.lockstep:
             ap_args += ["--lockstep-wait-client", "60"]
+        if cfg.finish == FINISH_HOVER:
+            ap_args += ["--end-with-client"]  # the simulator ends the run at the guidance's last answer
         if not cfg.gcs_streams:
             ap_args += ["--gcs-streams", "heartbeat"]
         if cfg.battery_charge != 1.0:
@@ -197,7 +203,8 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
         if mission is not None:
             upload_mission(mission.items(Home()), stack.ports.gcs_remote, signing_key=signing_key)
         g_args = [*signing, "--follower", cfg.follower, "--path", cfg.path, "--laps", str(cfg.laps),
-                  "--start", cfg.start, "--airframe", cfg.airframe, "--max-sim-time", str(max_sim),
+                  "--start", cfg.start, "--finish", cfg.finish, "--airframe", cfg.airframe,
+                  "--max-sim-time", str(max_sim),
                   "--follower-timeout", str(cfg.follower_timeout_s), "--answer-delay-ms", str(cfg.answer_delay_ms)]
         g_args += [] if cfg.lockstep else ["--realtime"]
         settle = settle_tolerances(cfg.wind, cfg.estimator)
