@@ -10,8 +10,8 @@ motors at hover speed, as the paper's §5 simulations begin):
 
 The forced arm rides in the answer to the very first sample with the hold setpoint that closes it, so
 the autopilot holds the vehicle from its first control tick and OFFBOARD finds its setpoints streaming.
-With ``finish="hover"`` the flight is done at the sample that completes the laps: its answer holds
-the vehicle where it is and leaves lockstep, and an autopilot started with ``--end-with-client``
+With ``finish="hover"`` the flight is done at the sample that completes the laps: its answer (the
+follower's own setpoint) leaves lockstep saying so, and an autopilot started with ``--end-with-client``
 then asks the simulator to end the run at that tick (quadpath_interfaces.mavlink.HIL_FLAG_RUN_OVER):
 no landing, and the run still ends at a determined simulated instant.
 
@@ -302,7 +302,7 @@ class PathFlight:
         if self.follower.gamma >= self.stop_gamma and self.finish_with == FINISH_HOVER:
             self._hold = PositionYaw(state.x, state.y, state.z, state.psi)
             self._enter(Phase.DONE, state.t)
-            return Answer(out, self._hold, last=True, run_over=True)
+            return Answer(out, setpoint, last=True, run_over=True)  # the follower's command to the last
         if self.follower.gamma >= self.stop_gamma:
             self._hold = PositionYaw(state.x, state.y, state.z, state.psi)
             self._enter(Phase.LAND, state.t)

@@ -99,8 +99,8 @@ def test_noisy_sensors_the_ekf_and_turbulence_fly_the_same_flight_from_the_same_
     arithmetic on what it receives: the same seed gives the same ground truth byte for byte, another
     seed another flight."""
     def flight(name: str, seed: int, max_sim_time_s: float | None = None) -> bytes:
-        cfg = FlightConfig(follower="nlgl", laps=0.05, sensors="px4-sitl", estimator="ekf", wind="dryden:3",
-                           seed=seed, max_sim_time_s=max_sim_time_s)
+        cfg = FlightConfig(follower="nlgl", laps=0.05, finish="hover", sensors="px4-sitl", estimator="ekf",
+                           wind="dryden:3", seed=seed, max_sim_time_s=max_sim_time_s)
         fly(cfg, tmp_path / name)
         return (tmp_path / name / "truth.bin").read_bytes()
 

@@ -96,13 +96,13 @@ def test_quadpath_list_shows_the_example_with_its_parameters(venv):
         assert any(line.split()[:1] == [name] for line in lines), f"{name} not listed:\n{done.stdout}"
 
 
-@pytest.mark.parametrize("follower, path", [
-    ("example-pursuit", "trefoil"),
-    ("quadpath_example.follower:Pursuit", "quadpath_example.paths:make_trefoil"),
+@pytest.mark.parametrize("follower, path, ends", [
+    ("example-pursuit", "trefoil", ["--start", "hover", "--finish", "hover"]),  # the paper's start and end
+    ("quadpath_example.follower:Pursuit", "quadpath_example.paths:make_trefoil", []),
 ], ids=["registered-names", "module-attr"])
-def test_quadpath_fly_flies_the_example(venv, tmp_path, follower, path):
+def test_quadpath_fly_flies_the_example(venv, tmp_path, follower, path, ends):
     out = tmp_path / "metrics.json"
-    done = venv.run(venv.bin / "quadpath", "fly", "--follower", follower, "--path", path, "--laps", "1",
+    done = venv.run(venv.bin / "quadpath", "fly", "--follower", follower, "--path", path, "--laps", "1", *ends,
                     "--json", out, "--out", tmp_path / "run", timeout=FLIGHT_TIMEOUT_S)
     assert done.returncode == 0, f"{done.stdout}\n{done.stderr[-3000:]}"
     m = json.loads(out.read_text())
@@ -112,6 +112,7 @@ def test_quadpath_fly_flies_the_example(venv, tmp_path, follower, path):
     assert m["max_distance_m"] < 0.4 and m["mean_distance_m"] < 0.25  # measured 0.24 and 0.13 m
     assert m["follower_params"]["lookahead_m"] == 0.6
     assert m["path_spec"]["params"]["size_m"] == 2.0 and m["path_spec"]["params"]["height_m"] == 0.15
+    assert ("takeoff" in m["events_s"], "land" in m["events_s"]) == ((not ends,) * 2)
 
 
 def test_the_examples_own_tests_pass_with_the_installed_pytest_plugin(venv):

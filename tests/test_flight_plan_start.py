@@ -115,7 +115,7 @@ def test_a_hover_finish_ends_the_flight_at_the_sample_that_completes_the_laps():
     flight, answers = fly_to_the_end(FINISH_HOVER)
     assert flight.phase == Phase.DONE and flight.failure is None
     last = answers[-1]
-    assert last.last and isinstance(last.setpoint, PositionYaw)  # hold there, and leave lockstep ...
+    assert last.last and not isinstance(last.setpoint, PositionYaw)  # the follower's own, leaving lockstep ...
     assert last.run_over  # ... saying the flight is over (CMD_LOCKSTEP_CLIENT 0, param4 1)
     assert not any(c[0] == M.MAV_CMD_NAV_LAND for a in answers for c in commands(a.messages))
     assert flight.follower.gamma >= flight.stop_gamma

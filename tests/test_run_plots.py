@@ -236,7 +236,8 @@ def test_the_help_names_every_figure(capsys):
 @pytest.mark.integration
 def test_the_folder_a_real_flight_leaves_plots_with_its_thrust_and_torques(run_dir, capsys):
     assert main(["fly", "--follower", "backstepping", "--path", "line", "--path-set", "start=[0, 0, 2]",
-                 "--path-set", "length_m=3", "--quiet-gcs", "--out", str(run_dir)]) == 0
+                 "--path-set", "length_m=3", "--start", "hover", "--finish", "hover", "--quiet-gcs",
+                 "--out", str(run_dir)]) == 0
     capsys.readouterr()
     assert main(["plot", str(run_dir)]) == 0
     out, err = capsys.readouterr()

@@ -58,8 +58,8 @@ def settle_tolerances(wind: str, estimator: str) -> Tolerances:
     return Tolerances(settle_distance_m=distance, settle_speed_mps=speed)
 
 
-def check_start(start: str, estimator: str, finish: str = FINISH_LAND) -> None:
-    """A start the stack can fly.  From a hover only on ground truth: the EKF has no position until
+def check_ends(start: str, finish: str, estimator: str) -> None:
+    """A start and a finish the stack can fly.  From a hover only on ground truth: the EKF has no position until
     its first GPS fix (0.1–0.5 s), and a vehicle held on that garbage lurches (measured: 25° of pitch,
     1.1 m/s sideways); a ground start lets it converge before arming, as PX4's pre-arm checks do."""
     if start not in STARTS:
@@ -112,7 +112,7 @@ class FlightConfig:
         """Where the vehicle starts: on the ground below the path start or hovering at it, facing along
         the path (NED position, yaw deg).  A mission starts at home, below its path's start
         (guidance.path_choice)."""
-        check_start(self.start, self.estimator, self.finish)
+        check_ends(self.start, self.finish, self.estimator)
         course = self.course()
         if course is None:
             if self.start == START_HOVER:

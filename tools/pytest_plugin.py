@@ -386,12 +386,12 @@ def start_stack(run_dir: Path, *, airframe: str | None = None, wind: str = "none
                 signing_key: str | Path | None = None, sensors: str = "ideal", estimator: str = "truth",
                 log_level: str = "INFO") -> StackHandle:
     """sitl + autopilot on free ports, their logs and truth log in ``run_dir`` (module docstring)."""
-    from guidance.flight_plan import START_GROUND, START_HOVER
+    from guidance.flight_plan import FINISH_LAND, START_GROUND, START_HOVER
     from quadpath_interfaces.airframe import DEFAULT_AIRFRAME
     from quadpath_interfaces.bus import open_session
     from sitl.sensor_profile import load_sensor_profile
     from sitl.wind import check_wind_spec
-    from tools.flight import ESTIMATORS, check_start, estimate_params, settle_tolerances
+    from tools.flight import ESTIMATORS, check_ends, estimate_params, settle_tolerances
     from tools.launch import Stack
 
     check_wind_spec(wind)  # ValueError naming the spellings (none, paper, constant:N,E[,D], dryden[:W20[,HEADING]])
@@ -405,7 +405,7 @@ def start_stack(run_dir: Path, *, airframe: str | None = None, wind: str = "none
     north, east, down = (float(v) for v in spawn)
     if airborne and not down < 0.0:
         raise ValueError(f"an airborne start needs the spawn above the ground (down < 0), not down={down:g}")
-    check_start(START_HOVER if airborne else START_GROUND, estimator)
+    check_ends(START_HOVER if airborne else START_GROUND, FINISH_LAND, estimator)
     airframe = airframe or DEFAULT_AIRFRAME
     if wall_factor is None:
         wall_factor = 10.0 if lockstep else 3.0 / speed

@@ -3,9 +3,9 @@ one — the ``px4-sitl`` sensor profile (IMU, baro, magnetometer and GPS noise, 
 onboard EKF — calm and in Dryden turbulence over several seeds, beside the paper's idealised case
 (ground truth for the estimate, no noise, no wind).
 
-Every run is a whole ``quadpath fly`` (take-off from the ground, the laps, landing): the EKF has to
-converge on the ground before the autopilot arms, as on a real vehicle, so a run cannot start from a
-simulator reset in hover as the paper's campaigns do.  Runs are Dask tasks on ``--jobs`` workers
+Every run is a ``quadpath fly`` from the ground (take-off, the laps, ending hovering: ``--finish
+hover``): the EKF has to converge on the ground before the autopilot arms, as on a real vehicle, so a
+run cannot start from a simulator reset in hover as the paper's campaigns do.  Runs are Dask tasks on ``--jobs`` workers
 (``tools.runner``), each flight on a stack of its own; each is lockstep, so the numbers do not depend
 on how many run side by side.
 
@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from guidance.flight_plan import FINISH_HOVER
 from tools.experiments.leaderboard import write_runs_csv
 from tools.flight import FlightConfig, fly
 from tools.formatting import distance
@@ -63,7 +64,11 @@ class Condition:
     seeded: bool = True  # False: nothing random in it, one run per follower is the whole story
 
     def config(self, follower: str, seed: int, laps: float) -> FlightConfig:
-        return replace(FlightConfig(follower=follower, path="helix", laps=laps, seed=seed), **self.overrides)
+        """From the ground (the EKF converges before arming, as on a vehicle) to a hover at the last
+        lap's end: every metric is of the last lap, and the landing after it would be 20 simulated s
+        of each run that measure nothing."""
+        return replace(FlightConfig(follower=follower, path="helix", laps=laps, seed=seed, finish=FINISH_HOVER),
+                       **self.overrides)
 
 
 IDEAL = Condition("ideal", "ideal", {"sensors": "ideal", "estimator": "truth", "wind": "none"}, seeded=False)
