@@ -51,7 +51,8 @@ class GuidanceService:
             if state is None:
                 continue
             if self.run is not None:
-                messages, setpoint, _ = self.run.step(state)
+                answer = self.run.step(state)
+                messages, setpoint = answer.messages, answer.setpoint
                 if self.run.finished and self._run_doc is not None:
                     self._write_record()
             else:
