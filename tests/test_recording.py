@@ -226,7 +226,9 @@ def test_a_recorded_and_watched_flight_flies_as_an_unrecorded_one(tmp_path):
     from tools.flight import FlightConfig, fly
     from tools.launch import free_port
 
-    cfg = FlightConfig(follower="nlgl", laps=0.05, start="hover")
+    # from the ground: the attached recorder, started beside the flight, needs 3 simulated s of truth
+    # after it connects (a hover start's 9 s flight can be over by then, measured on a busy machine)
+    cfg = FlightConfig(follower="nlgl", laps=0.05)
     plain = fly(cfg, tmp_path / "plain")
     assert plain["completed"], plain.get("failure")
     attached = []

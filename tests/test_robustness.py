@@ -50,7 +50,9 @@ ARRIVED = 0.9  # share of the frames sent that the autopilot must have read (rx 
 FLOOD_DATAGRAMS_PER_S = 10_000  # both links together, wall
 FLOOD_POOL = 4_000  # distinct inert datagrams, sent round and round
 FLOOD_REACHED = 20_000  # pieces of junk the autopilot must have read and dropped on each link
-FLOOD_FLIGHT = FlightConfig(follower="nlgl", laps=0.1, start="hover", gcs_streams=False)
+# from the ground, as a real flight: the flood also meets the take-off's commands, and it must last
+# more than 5 wall seconds on a fast machine too
+FLOOD_FLIGHT = FlightConfig(follower="nlgl", laps=0.1, gcs_streams=False)
 REGISTERED = "lockstep client"  # the autopilot's log line once the guidance registered (and latched the API link)
 
 
