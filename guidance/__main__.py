@@ -160,8 +160,8 @@ def fly(args, link: OffboardLink, session, cls, given: dict, airframe, stopping:
         tolerances = Tolerances(settle_distance_m=args.settle_distance_m, settle_speed_mps=args.settle_speed_mps)
         flight = PathFlight(link, follower, args.laps, tolerances, watchdog=watchdog, start=args.start,
                             finish=args.finish)
-        log.info("flying %s on the %s, %g laps from %s, follower at %g Hz, %s", args.follower, args.path,
-                 args.laps, args.start, follower.rate_hz, "lockstep" if args.lockstep else "real time")
+        log.info("flying %s on the %s, %g laps from %s to %s, follower at %g Hz, %s", args.follower, args.path,
+                 args.laps, args.start, args.finish, follower.rate_hz, "lockstep" if args.lockstep else "real time")
         next_status = 0.0
         costs = link.costs
         costs.restart()

@@ -299,15 +299,15 @@ class PathFlight:
             setpoint = self.follow(state)
         except FollowerFault as fault:
             return self._give_up(state, out, str(fault))
-        if self.follower.gamma >= self.stop_gamma and self.finish_with == FINISH_HOVER:
-            self._hold = PositionYaw(state.x, state.y, state.z, state.psi)
+        if self.follower.gamma < self.stop_gamma:
+            return Answer(out, setpoint)
+        self._hold = PositionYaw(state.x, state.y, state.z, state.psi)  # where the laps ended
+        if self.finish_with == FINISH_HOVER:
             self._enter(Phase.DONE, state.t)
             return Answer(out, setpoint, last=True, run_over=True)  # the follower's command to the last
-        if self.follower.gamma >= self.stop_gamma:
-            self._hold = PositionYaw(state.x, state.y, state.z, state.psi)
-            self._enter(Phase.LAND, state.t)
-            self.commands.issue(*LAND_COMMAND)
-            self.commands.result(state.t, out)
+        self._enter(Phase.LAND, state.t)
+        self.commands.issue(*LAND_COMMAND)
+        self.commands.result(state.t, out)
         return Answer(out, setpoint)
 
     def _land(self, state: VehicleState, out: list) -> Answer | None:

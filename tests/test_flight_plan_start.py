@@ -4,8 +4,6 @@ stand-in for the autopilot's side of the link."""
 
 from __future__ import annotations
 
-import math
-
 import pytest
 
 from guidance.flight_plan import FINISH_HOVER, START_HOVER, PathFlight, Phase
@@ -135,7 +133,6 @@ def test_an_unknown_start_is_refused():
         PathFlight(AutopilotSide(), Carrot(course, {}), laps=1, start="air")
     with pytest.raises(ValueError, match="land, hover"):
         PathFlight(AutopilotSide(), Carrot(course, {}), laps=1, finish="crash")
-    assert math.isfinite(course.lap_gamma)
 
 
 @pytest.mark.parametrize(("argv", "why"), [
