@@ -68,6 +68,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                       help="step as fast as the autopilot answers (default)")
     mode.add_argument("--realtime", dest="lockstep", action="store_false", help="pace steps to the wall clock")
     ap.add_argument("--speed", type=float, default=1.0, help="real-time speed factor")
+    ap.add_argument("--max-speed", type=float, metavar="FACTOR",
+                    help="lockstep, but no faster than FACTOR × real time (default: as fast as the autopilot answers)")
     ap.add_argument("--truth-log", type=Path, help="write the ground-truth log of every HIL step here "
                                                    "(several vehicles: one each, FILE's stem + _NAME)")
     ap.add_argument("--summary", type=Path, help="write the run summary (times, real-time factor) here")
@@ -89,6 +91,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     args.initial = InitialState(n, e, d, math.radians(args.spawn_yaw_deg), args.airborne)
     if args.speed <= 0:
         ap.error("--speed must be positive")
+    if args.max_speed is not None and (args.max_speed <= 0 or not args.lockstep):
+        ap.error("--max-speed is a positive ceiling for lockstep (real time takes --speed)")
     try:
         given = args.vehicle_names.split(",") if args.vehicle_names else None
         args.names = [args.vehicle] if args.vehicles == 1 and not given else vehicle_names(args.vehicles, given)
@@ -129,7 +133,7 @@ def main(argv=None) -> int:
                 return 2
             vehicles.append(vehicle)
         separation = SeparationMonitor(args.names, [airframe.arm_length] * count) if count > 1 else None
-        server = HilServer(vehicles, lockstep=args.lockstep, speed=args.speed,
+        server = HilServer(vehicles, lockstep=args.lockstep, speed=args.speed, max_speed=args.max_speed,
                            limits=RunLimits(args.end_after_disarm, args.max_sim_time),
                            summary_path=args.summary, spin_s=args.spin_us * 1e-6, separation=separation)
 

@@ -5,7 +5,10 @@ messages (HIL_SENSOR last), waits for HIL_ACTUATOR_CONTROLS with the same time_u
 physics and sends the next sensors — the PX4 lockstep contract (DESIGN §5).  Whatever the autopilot
 does not wait for (the truth log's row, the zenoh truth stream) is done after the sensors are sent,
 while the autopilot computes on the other core.  In real-time mode it also
-paces the steps to the wall clock (× a speed factor).  Nothing else advances simulated time.
+paces the steps to the wall clock (× a speed factor).  In lockstep a ``max_speed`` caps the pace the
+same way (as Gazebo's real-time factor does beside PX4's lockstep): no step before its wall moment,
+and none later than the autopilot answers, so a flight can be watched, or given a known wall length,
+and stay the same flight.  Nothing else advances simulated time.
 
 Several vehicles share the world and its clock (quadpath_interfaces.fleet): each has its own
 simulation, link (port 4560+i), sensors and truth log, and a step happens when every autopilot has
@@ -29,6 +32,7 @@ from typing import Any
 
 from quadpath_interfaces.mavlink import HIL_FLAG_RUN_OVER, SocketWaiter, UdpEndpoint, mavlink
 from quadpath_interfaces.tick_costs import TickCosts
+from sitl.pacing import Pacer
 from sitl.sensors import SensorSuite
 from sitl.separation import SeparationMonitor
 from sitl.simulation import Simulation
@@ -129,8 +133,10 @@ class Vehicle:
 class HilServer:
     def __init__(self, vehicles: list[Vehicle], lockstep: bool = True, speed: float = 1.0,
                  limits: RunLimits | None = None, summary_path: Path | None = None,
-                 reply_timeout_s: float = 1.0, spin_s: float = 0.0, separation: SeparationMonitor | None = None):
-        """``separation``: watches the vehicles' distances each step (several vehicles only)."""
+                 reply_timeout_s: float = 1.0, spin_s: float = 0.0, separation: SeparationMonitor | None = None,
+                 max_speed: float | None = None):
+        """``separation``: watches the vehicles' distances each step (several vehicles only);
+        ``max_speed``: in lockstep, no faster than this × real time (None: as fast as the answers come)."""
         self.vehicles = vehicles
         for v in vehicles:
             v.server = self
@@ -139,6 +145,8 @@ class HilServer:
         self.separation = separation
         self.lockstep = lockstep
         self.speed = speed
+        pace = speed if not lockstep else max_speed  # × real time the steps keep to (None: unpaced)
+        self.pacer = None if pace is None else Pacer(pace, self.sim.hil_period_us * 1e-6, catch_up=not lockstep)
         self.limits = limits or RunLimits()
         self.summary_path = summary_path
         self.reply_timeout = reply_timeout_s
@@ -154,17 +162,19 @@ class HilServer:
         for v in self.vehicles:
             while not v.autopilot_seen and not self.finished:
                 self._service(v, timeout=0.05)
-        pace_origin_wall = time.perf_counter()
-        pace_origin_sim = self.sim.t
+        pacer = self.pacer
+        if pacer is not None:
+            pacer.restart(self.sim.t)
         while not self.finished:
             if self.paused:
                 self._service_all(timeout=0.05)
-                pace_origin_wall, pace_origin_sim = time.perf_counter(), self.sim.t
+                if pacer is not None:
+                    pacer.restart(self.sim.t)
                 continue
-            if not self.lockstep:  # real time: wait for this step's moment on the wall clock
-                due = pace_origin_wall + (self.sim.t - pace_origin_sim) / self.speed
-                while (delay := due - time.perf_counter()) > 0 and not self.paused:
+            if pacer is not None:  # real time, or a lockstep ceiling: wait for this step's wall moment
+                while (delay := pacer.delay(self.sim.t)) > 0 and not self.paused:
                     self._service_all(timeout=delay)
+                pacer.taking(self.sim.t)
             if self.paused:
                 continue
             observations = self._exchange()

@@ -136,6 +136,29 @@ def test_sigterm_to_up_stops_everything_cleanly_with_exit_0(run_dir):
         launcher.stop()
 
 
+def test_up_in_lockstep_under_a_ceiling_keeps_simulated_time_to_it(run_dir):
+    """``up --lockstep --max-speed 1``: a lockstep stack a person can fly by hand (alone, the autopilot
+    answers as fast as it computes: 20× real time here).  Simulated time as a ground station sees it
+    (time_boot_ms) over 2 wall s."""
+    launcher, ports = up(run_dir, "--lockstep", "--max-speed", "1")
+    gcs = None
+    try:
+        launcher.wait_for("Ctrl-C stops")
+        assert "quadpath up: lockstep, at most ×1," in launcher.text()
+        gcs = Gcs(ports.gcs_remote)
+        gcs.connect()
+        gcs.pump(0.5)
+        sim0, wall0 = gcs.sim_ms, time.monotonic()
+        gcs.pump(2.0)
+        sim_s, wall_s = (gcs.sim_ms - sim0) * 1e-3, time.monotonic() - wall0
+        # a bound only a broken ceiling breaks (a slow machine runs below it); 5 %: a message's latency
+        assert 0.0 < sim_s <= 1.05 * wall_s, (sim_s, wall_s)
+    finally:
+        if gcs is not None:
+            gcs.close()
+        launcher.stop()
+
+
 def test_sigterm_to_fly_stops_the_flight_cleanly_with_exit_0(run_dir):
     launcher = Launcher(run_dir, "--log-level", "INFO", "fly", "--follower", "nlgl", "--path", "line",
                         "--out", str(run_dir / "fly"))

@@ -5,6 +5,7 @@ WebSocket client) whose truth log is bit-identical to the same flight unrecorded
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -26,6 +27,7 @@ from tools.recording.messages import FlightScene, Message
 from tools.recording.viewer_client import SUBPROTOCOLS, ViewerClient
 
 ROOT = Path(__file__).resolve().parents[1]
+WATCHED_MAX_SPEED = 4.0  # the recorded flight's lockstep ceiling (× real time): its watchers have time to attach
 
 
 def truth_row(t=0.0, ned=(1.0, 2.0, -3.0), euler=(0.0, 0.0, 0.0), wind=(0.0, 0.0, 0.0), **named) -> list[float]:
@@ -226,14 +228,16 @@ def test_a_recorded_and_watched_flight_flies_as_an_unrecorded_one(tmp_path):
     from tools.flight import FlightConfig, fly
     from tools.launch import free_port
 
-    # from the ground: the attached recorder, started beside the flight, needs 3 simulated s of truth
-    # after it connects (a hover start's 9 s flight can be over by then, measured on a busy machine)
+    # from the ground and at most 4× real time: the attached recorder, started beside the flight, needs 3
+    # simulated s of truth after it connects (a hover start's 9 s flight was once over by then, on a busy
+    # machine; a fast one flies the ground start's 28 s in 1.5 wall s)
     cfg = FlightConfig(follower="nlgl", laps=0.05)
     plain = fly(cfg, tmp_path / "plain")
     assert plain["completed"], plain.get("failure")
     attached = []
     watch_port = free_port(__import__("socket").SOCK_STREAM)
-    recorded = fly(cfg, tmp_path / "recorded", mcap=tmp_path / "recorded" / "flight.mcap", watch_port=watch_port,
+    recorded = fly(dataclasses.replace(cfg, max_speed=WATCHED_MAX_SPEED), tmp_path / "recorded",
+                   mcap=tmp_path / "recorded" / "flight.mcap", watch_port=watch_port,
                    monitor=lambda stack: attached.append(Attached(stack, tmp_path / "attached.mcap", watch_port))
                    or attached[-1])
     assert recorded["completed"], recorded.get("failure")

@@ -5,7 +5,8 @@
   command, and no process logs a traceback;
 * a lockstep flight flooded with 10k inert datagrams a second (junk, and well-formed frames for
   someone else): no lockstep answer missed, and the very same truth log, byte for byte, as the same
-  flight without the flood.  The autopilot spends some 10 µs on a datagram of junk and 15 on a frame
+  flight without the flood (flown as fast as it goes, the flooded one at most 4× real time: the
+  ceiling must not change the flight either).  The autopilot spends some 10 µs on a datagram of junk and 15 on a frame
   for someone else (pymavlink decodes it whole) on an idle core, several times that on a busy one,
   so there it may not read them all: the kernel drops the rest, and the lockstep must hold all the same.
 
@@ -14,6 +15,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -50,9 +52,11 @@ ARRIVED = 0.9  # share of the frames sent that the autopilot must have read (rx 
 FLOOD_DATAGRAMS_PER_S = 10_000  # both links together, wall
 FLOOD_POOL = 4_000  # distinct inert datagrams, sent round and round
 FLOOD_REACHED = 20_000  # pieces of junk the autopilot must have read and dropped on each link
-# from the ground, as a real flight: the flood also meets the take-off's commands, and it must last
-# more than 5 wall seconds on a fast machine too
+# from the ground, as a real flight: the flood also meets the take-off's commands.  It must last more
+# than 5 wall seconds, and a fast machine flies these 32 simulated s in 1.5: the flooded flight keeps to
+# at most 4× real time (sitl --max-speed), which a slow machine does not reach anyway
 FLOOD_FLIGHT = FlightConfig(follower="nlgl", laps=0.1, gcs_streams=False)
+FLOOD_MAX_SPEED = 4.0
 REGISTERED = "lockstep client"  # the autopilot's log line once the guidance registered (and latched the API link)
 
 
@@ -219,7 +223,7 @@ def test_a_lockstep_flight_under_a_flood_flies_bit_identically(tmp_path):
     flooder = Flooder(ports, flooded, FLOOD_DATAGRAMS_PER_S, seed=7)
     flooder.start()
     try:
-        m = fly(FLOOD_FLIGHT, flooded, ports=ports)
+        m = fly(dataclasses.replace(FLOOD_FLIGHT, max_speed=FLOOD_MAX_SPEED), flooded, ports=ports)
     finally:
         flooder.stop()
     assert m["completed"], m.get("failure")

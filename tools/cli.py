@@ -109,6 +109,8 @@ def build_parser() -> Parser:
     f.add_argument("--sensors", default="ideal", metavar="PROFILE", help=SENSORS_HELP + " (default ideal)")
     f.add_argument("--realtime", action="store_true", help="pace to the wall clock instead of lockstep")
     f.add_argument("--speed", type=float, default=1.0, help="real-time speed factor (with --realtime)")
+    f.add_argument("--max-speed", type=float, metavar="FACTOR",
+                   help="lockstep, but no faster than FACTOR × real time: to watch it, the same flight")
     f.add_argument("--latency-ms", type=float, default=0.0, help="lockstep link latency, simulated ms")
     f.add_argument("--estimator", choices=ESTIMATORS, default="truth",
                    help="the autopilot's state estimate: ground truth (default) or its EKF (sets QP_EST)")
@@ -133,7 +135,9 @@ def build_parser() -> Parser:
 
     u = sub.add_parser("up", help="start sitl + autopilot (real time) for QGroundControl, MAVProxy, MAVSDK")
     u.add_argument("--lockstep", action="store_true", help="lockstep instead of real time")
-    u.add_argument("--speed", type=float, default=1.0)
+    u.add_argument("--speed", type=float, default=1.0, help="real-time speed factor")
+    u.add_argument("--max-speed", type=float, metavar="FACTOR",
+                   help="with --lockstep: no faster than FACTOR × real time (1: a lockstep stack to fly by hand)")
     u.add_argument("--wind", type=wind_spec, default="none", metavar="MODEL", help=f"wind: {WIND_SPELLINGS}")
     u.add_argument("--seed", type=int, default=0)
     u.add_argument("--sensors", default=UP_SENSORS, metavar="PROFILE", help=SENSORS_HELP + f" (default {UP_SENSORS})")
@@ -327,7 +331,8 @@ def cmd_fly(args) -> int:
         path_set["waypoints"] = str(args.waypoints.resolve())
     cfg = FlightConfig(follower=args.follower, path=args.path, laps=args.laps or 1.0, start=args.start,
                        finish=args.finish, wind=args.wind,
-                       seed=args.seed, lockstep=not args.realtime, speed=args.speed, latency_ms=args.latency_ms,
+                       seed=args.seed, lockstep=not args.realtime, speed=args.speed, max_speed=args.max_speed,
+                       latency_ms=args.latency_ms,
                        airframe=args.airframe, rate_hz=args.rate_hz,
                        follower_params=str(args.params.resolve()) if args.params else None,
                        follower_set=dict(args.set), path_set=path_set, gcs_streams=not args.quiet_gcs,
@@ -343,8 +348,11 @@ def cmd_fly(args) -> int:
             raise ValueError("--vehicles: a mission, --record and --watch are for one vehicle")
     except (ValueError, FollowerError) as exc:  # unknown names, parameters, refusals: before anything starts
         return misuse(str(exc))
-    if cfg.laps <= 0 or cfg.speed <= 0 or cfg.follower_timeout_s <= 0:
-        return misuse("--laps, --speed and --follower-timeout must be positive")
+    ceiling = 1.0 if cfg.max_speed is None else cfg.max_speed
+    if cfg.laps <= 0 or cfg.speed <= 0 or cfg.follower_timeout_s <= 0 or not ceiling > 0:
+        return misuse("--laps, --speed, --max-speed and --follower-timeout must be positive")
+    if cfg.max_speed is not None and not cfg.lockstep:
+        return misuse("--max-speed caps a lockstep flight; --realtime takes --speed")
     if not 0.0 <= cfg.battery_charge <= 1.0:
         return misuse("--battery-charge must be within 0..1")
     run_dir = args.out or Path("runs") / f"fly-{cfg.follower.replace(':', '-')}"
@@ -682,8 +690,13 @@ def cmd_up(args) -> int:
     except ValueError as exc:
         print(f"quadpath up: error: {exc}", file=sys.stderr)
         return 2
+    if args.max_speed is not None and not (args.lockstep and args.max_speed > 0):
+        print("quadpath up: error: --max-speed is a positive ceiling for --lockstep (real time takes --speed)",
+              file=sys.stderr)
+        return 2
     ports = StackPorts(args.sim_port, gcs_bind, gcs_remote, api_bind, api_remote, args.zenoh_port)
-    mode = [] if args.lockstep else ["--realtime", "--speed", str(args.speed)]
+    mode = (["--realtime", "--speed", str(args.speed)] if not args.lockstep else
+            ["--max-speed", str(args.max_speed)] if args.max_speed is not None else [])
     stopping = []
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
     with Stack(args.out, ports, names=names, spacing_m=args.spacing) as stack:
@@ -703,7 +716,9 @@ def cmd_up(args) -> int:
             print("quadpath up: the stack did not start: " + stack.stop_after_casualty(dead, grace_s=0.0),
                   file=sys.stderr)
             return 1
-        print(f"quadpath up: {'lockstep' if args.lockstep else f'real time ×{args.speed:g}'}, sensors {args.sensors}, "
+        pace = (f"real time ×{args.speed:g}" if not args.lockstep else
+                f"lockstep, at most ×{args.max_speed:g}" if args.max_speed is not None else "lockstep")
+        print(f"quadpath up: {pace}, sensors {args.sensors}, "
               f"estimator {args.estimator}, "
               f"logs in {args.out}")
         if len(names) == 1:

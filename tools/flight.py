@@ -82,6 +82,7 @@ class FlightConfig:
     sensors: str = "ideal"  # a sensor profile: built-in name or .toml file (sitl.sensor_profile)
     lockstep: bool = True
     speed: float = 1.0  # real-time speed factor (real-time mode only)
+    max_speed: float | None = None  # lockstep no faster than this × real time (None: as fast as it goes)
     latency_ms: float = 0.0  # lockstep link latency (QP_LINK_LAT_MS)
     airframe: str = DEFAULT_AIRFRAME
     rate_hz: float | None = None
@@ -166,7 +167,8 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
         for f in ("truth.bin", "guidance.json", "autopilot.json", "estimate.bin", "gcs.tlog"))
     for stale in (summary, *truth, *record, *ap_summary, *estimate):
         stale.unlink(missing_ok=True)
-    mode = [] if cfg.lockstep else ["--realtime", "--speed", str(cfg.speed)]
+    mode = (["--realtime", "--speed", str(cfg.speed)] if not cfg.lockstep else
+            ["--max-speed", str(cfg.max_speed)] if cfg.max_speed is not None else [])
     expected = expected_sim_time(cfg)
     max_sim = cfg.max_sim_time_s or max(900.0, 3.0 * expected)
     wall_limit = cfg.wall_timeout_s or (max(900.0, 3.0 * expected) if cfg.lockstep else expected / cfg.speed * 2 + 60)
