@@ -67,3 +67,29 @@ def test_unsigned_by_default(tmp_path, monkeypatch):
     results = json.loads((tmp_path / "b.json").read_text())
     assert results["signed"] is False and results["followers"]["nlgl"]["ratio"] == pytest.approx(0.2)
     assert results["followers"]["nlgl"]["us_per_tick"] == {}
+
+
+def test_the_simulator_bound_is_its_physics_alone_over_its_own_loop(tmp_path, monkeypatch, capsys):
+    """With physics alone at 40× (100 µs of a 4 ms step) and a simulator whose loop does 200 µs of its
+    own work a tick (physics 120, sensors 50, send 30) besides 300 µs waiting for the autopilot, an
+    autopilot taking no time would give a chain of 4000 / 200 = 20×: the ratio can reach 0.5, no more."""
+    monkeypatch.setattr(bench, "physics_alone_rtf", lambda: 40.0)
+
+    def fly(cfg, run_dir):
+        run_dir.mkdir(parents=True)
+        ticks = 1000
+        (run_dir / "sitl.json").write_text(json.dumps(
+            {"sim_time_s": 4.0, "hil_steps": ticks,
+             "tick_costs": {"ticks": ticks, "total_s": {"physics": 0.12, "sensors": 0.05, "send": 0.03,
+                                                         "wait": 0.3}}}))
+        return {"completed": True, "realtime_factor": 8.0}
+
+    monkeypatch.setattr(bench, "fly", fly)
+    args = build_parser().parse_args(["bench", "--rounds", "1", "--followers", "nlgl", "--out", str(tmp_path),
+                                      "--json", str(tmp_path / "b.json")])
+    assert bench.run_bench(args) == 0
+    nlgl = json.loads((tmp_path / "b.json").read_text())["followers"]["nlgl"]
+    assert nlgl["ratio"] == pytest.approx(0.2) and nlgl["simulator_bound"] == pytest.approx(0.5)
+    row = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("nlgl "))
+    assert row.split()[-1] == "0.50"  # the table's last column
+    assert bench.simulator_bound({}, 4000.0, 40.0) is None  # no summary: no bound

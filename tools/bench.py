@@ -5,6 +5,9 @@
   ratio: how close the chain comes to the speed of its own physics;
 * where each process spends its wall time per HIL tick, from the counters every program keeps
   (quadpath_interfaces.tick_costs);
+* the simulator's bound on that ratio: the ratio the chain would reach if the autopilot and the
+  guidance answered in no time at all, the physics alone over the simulator's own work per tick
+  (everything in its loop but the wait for the autopilot) — no faster autopilot can pass it;
 * with ``--extras``: µs per 1 ms RK4 step (the simulator's, its readable reference, the same step
   on small numpy arrays), and one NLGL lap with HEARTBEAT-only GCS streams and with sleep-only waits.
 
@@ -128,6 +131,24 @@ def tick_breakdown(run_dir: Path) -> dict:
     return out
 
 
+def hil_period_us(run_dir: Path) -> float | None:
+    """The flight's HIL step in µs, from the simulator's summary (simulated time over steps)."""
+    try:
+        doc = json.loads((run_dir / "sitl.json").read_text())
+        return doc["sim_time_s"] * 1e6 / doc["hil_steps"]
+    except (OSError, ValueError, KeyError, TypeError, ZeroDivisionError):
+        return None
+
+
+def simulator_bound(sitl_us_per_tick: dict, period_us: float | None, physics_rtf: float) -> float | None:
+    """The chain/physics ratio with an autopilot and guidance that take no time: the chain would then
+    step as fast as the simulator's own loop (all its activities but ``wait``)."""
+    own_us = sum(us for activity, us in sitl_us_per_tick.items() if activity != "wait")
+    if not own_us or not period_us or not physics_rtf:
+        return None
+    return period_us / own_us / physics_rtf
+
+
 def run_bench(args) -> int:
     """Interleaved rounds: physics alone, then a one-lap lockstep flight per follower; the ratio of
     each flight's real-time factor to the physics-alone factor of its own round."""
@@ -144,7 +165,8 @@ def run_bench(args) -> int:
                 failed.append(follower)
             row["flights"][follower] = {"rtf": m.get("realtime_factor"), "sim_time_s": m.get("sim_time_s"),
                                         "wall_time_s": m.get("wall_time_s"),
-                                        "compute_us_mean": m.get("compute_us_mean"), "ticks": tick_breakdown(run_dir)}
+                                        "compute_us_mean": m.get("compute_us_mean"), "ticks": tick_breakdown(run_dir),
+                                        "hil_period_us": hil_period_us(run_dir)}
             print(f"round {r + 1}/{args.rounds}  {follower:<24} {m.get('realtime_factor') or 0:6.1f}× real time "
                   f"(physics alone {row['physics_rtf']:.1f}×)", flush=True)
         row["physics_rtf_after"] = physics_alone_rtf()
@@ -165,21 +187,25 @@ def summarise(rounds: list[dict], followers: list[str]) -> dict:
     mean of the measurements before and after the round) and of their ratio; the breakdown averaged."""
     out = {}
     for f in followers:
-        chain, physics, ratio = [], [], []
+        chain, physics, ratio, bound = [], [], [], []
         for row in rounds:
-            rtf = row["flights"][f]["rtf"]
+            flight = row["flights"][f]
+            rtf = flight["rtf"]
             phys = 0.5 * (row["physics_rtf"] + row["physics_rtf_after"])
             if rtf:
                 chain.append(rtf)
                 physics.append(phys)
                 ratio.append(rtf / phys)
+                b = simulator_bound(flight["ticks"].get("sitl", {}), flight.get("hil_period_us"), phys)
+                if b is not None:
+                    bound.append(b)
         ticks: dict = {}
         for row in rounds:
             for proc, acts in row["flights"][f]["ticks"].items():
                 for a, us in acts.items():
                     ticks.setdefault(proc, {}).setdefault(a, []).append(us)
         out[f] = {"chain_rtf": _median(chain), "physics_rtf": _median(physics), "ratio": _median(ratio),
-                  "ratio_range": [min(ratio), max(ratio)] if ratio else None,
+                  "ratio_range": [min(ratio), max(ratio)] if ratio else None, "simulator_bound": _median(bound),
                   "us_per_tick": {p: {a: sum(v) / len(v) for a, v in acts.items()} for p, acts in ticks.items()}}
     return out
 
@@ -196,11 +222,14 @@ def print_ratio_table(results: dict) -> None:
     print()
     if results.get("signed"):
         print("every link MAVLink 2 signed (--signing-key), but the HIL link, which PX4 does not sign either")
-    print(f"{'follower':<24} {'chain ×':>8} {'physics ×':>10} {'ratio':>6} {'range':>12}")
+    print(f"{'follower':<24} {'chain ×':>8} {'physics ×':>10} {'ratio':>6} {'range':>12} {'sitl bound':>11}")
     for f, v in results["followers"].items():
         lo, hi = v["ratio_range"] or (0.0, 0.0)
+        bound = "-" if v.get("simulator_bound") is None else f"{v['simulator_bound']:.2f}"
         print(f"{f:<24} {v['chain_rtf'] or 0:8.1f} {v['physics_rtf'] or 0:10.1f} {v['ratio'] or 0:6.2f} "
-              f"{lo:5.2f}–{hi:<5.2f}")
+              f"{lo:5.2f}–{hi:<5.2f} {bound:>11}")
+    print("(sitl bound: the ratio if the autopilot and guidance answered in no time: physics alone over the "
+          "simulator's own work per tick)")
 
 
 def print_breakdown(results: dict) -> None:
