@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 try:  # Python 3.11+
@@ -100,11 +101,13 @@ class Airframe:
         """Quad-Sim's altitude feed-forward GOffset (38.87 % for Table 5)."""
         return self.percent_for_rpm(self.hover_rpm)
 
-    @property
+    # cached: the two normalise every thrust/torque setpoint, on both sides of the link, 250 times a
+    # simulated second (an airframe is frozen, so they cannot go stale)
+    @cached_property
     def max_thrust(self) -> float:
         return 4.0 * self.thrust_coefficient * self.max_rpm**2
 
-    @property
+    @cached_property
     def max_torques(self) -> tuple[float, float, float]:
         """Largest |τφ|, |τθ|, |τψ| the motors can make: the motors that push an axis at 100 %, the
         others stopped.  These normalise SET_ACTUATOR_CONTROL_TARGET controls[0..2] (DESIGN §6)."""
