@@ -6,9 +6,9 @@ physics and sends the next sensors — the PX4 lockstep contract (DESIGN §5).  
 does not wait for (the truth log's row, the zenoh truth stream) is done after the sensors are sent,
 while the autopilot computes on the other core.  In real-time mode it also
 paces the steps to the wall clock (× a speed factor).  In lockstep a ``max_speed`` caps the pace the
-same way (as Gazebo's real-time factor does beside PX4's lockstep): no step before its wall moment,
-and none later than the autopilot answers, so a flight can be watched, or given a known wall length,
-and stay the same flight.  Nothing else advances simulated time.
+same way (as Gazebo's real-time factor does beside PX4's lockstep): each step waits for its wall
+moment as well as for the autopilot's answer, so a flight can be watched, or given a known wall
+length, and stay the same flight (sitl.pacing).  Nothing else advances simulated time.
 
 Several vehicles share the world and its clock (quadpath_interfaces.fleet): each has its own
 simulation, link (port 4560+i), sensors and truth log, and a step happens when every autopilot has

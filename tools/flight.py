@@ -171,7 +171,9 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
             ["--max-speed", str(cfg.max_speed)] if cfg.max_speed is not None else [])
     expected = expected_sim_time(cfg)
     max_sim = cfg.max_sim_time_s or max(900.0, 3.0 * expected)
-    wall_limit = cfg.wall_timeout_s or (max(900.0, 3.0 * expected) if cfg.lockstep else expected / cfg.speed * 2 + 60)
+    paced_s = expected / cfg.max_speed * 2 + 60 if cfg.max_speed is not None else 0.0  # a slow-motion ceiling
+    wall_limit = cfg.wall_timeout_s or (max(900.0, 3.0 * expected, paced_s) if cfg.lockstep
+                                        else expected / cfg.speed * 2 + 60)
     t0 = time.perf_counter()
     guidance_rcs: list = [None] * len(names)
     casualty_report = None
