@@ -23,7 +23,6 @@ from bisect import bisect_right
 from pathlib import Path as FilePath
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from guidance.parameters import Param
 from guidance.paths.base import ArcLengthPath, Vec3
@@ -61,6 +60,8 @@ class Waypoints(ArcLengthPath):
         self.periodic = bool(closed)
         knots = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))))
         bc = "periodic" if closed else ("not-a-knot" if len(pts) > 3 else "natural")
+        from scipy.interpolate import CubicSpline  # here: a third of a second at every guidance start otherwise
+
         self._p = CubicSpline(knots, pts, bc_type=bc, axis=0)
         self._v = self._p.derivative(1)
         self._u_max = float(knots[-1])
