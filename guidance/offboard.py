@@ -173,12 +173,15 @@ class OffboardLink:
         return kept
 
     def connect(self, timeout_s: float = 30.0) -> None:
-        """Say hello until the autopilot's heartbeat arrives (wall time)."""
+        """Say hello until the autopilot's heartbeat arrives (wall time).  And ask for one
+        (REQUEST_MESSAGE): an autopilot holding simulated time for its lockstep client sends its own once
+        a wall second only, and every flight would start waiting up to a second for it."""
         deadline = time.perf_counter() + timeout_s
         while not self.status.connected:
             if time.perf_counter() > deadline:
                 raise LinkLost(f"no autopilot heartbeat within {timeout_s} s")
-            self.endpoint.send(self._heartbeat())
+            self.endpoint.send_all([self._heartbeat(),
+                                    self.command_message(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HEARTBEAT)])
             self.poll(0.2)
         log.info("autopilot connected")
 
