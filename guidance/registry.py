@@ -11,6 +11,7 @@ over MAVLink by the guidance (``guidance.mission_path``).
 
 from __future__ import annotations
 
+import functools
 import importlib
 import logging
 from collections.abc import Callable, Mapping
@@ -43,7 +44,14 @@ class Entry:
 
 
 def entries(group: str) -> dict[str, Entry]:
-    """Every name registered in ``group``, by any installed distribution (sorted by name)."""
+    """Every name registered in ``group``, by any installed distribution (sorted by name).  Read once
+    per process: a scan of every installed distribution's metadata costs ~25 ms, and a flight asks
+    seven times; a plugin installed meanwhile is seen by the next process, or here after ``rescan()``."""
+    return dict(_registered(group))
+
+
+@functools.cache
+def _registered(group: str) -> tuple[tuple[str, Entry], ...]:
     found: dict[str, Entry] = {}
     for ep in entry_points(group=group):
         dist = getattr(getattr(ep, "dist", None), "name", None)
@@ -53,7 +61,12 @@ def entries(group: str) -> dict[str, Entry]:
                         found[ep.name].distribution, dist)
             continue
         found.setdefault(ep.name, entry)
-    return dict(sorted(found.items()))
+    return tuple(sorted(found.items()))
+
+
+def rescan() -> None:
+    """Forget what ``entries`` read: the next call scans the installed distributions again."""
+    _registered.cache_clear()
 
 
 def _load(ref: str, group: str, what: str):
