@@ -22,7 +22,7 @@ from sitl.sensor_profile import load_sensor_profile
 from sitl.wind import WIND_SPELLINGS, check_wind_spec
 from tools.flight import ESTIMATORS, FlightConfig, estimate_params, fly, progress_text
 from tools.formatting import number
-from tools.launch import Stack, StackPorts
+from tools.launch import Stack, StackPorts, pace_arguments
 from tools.loop_response import DEFAULT_AMPLITUDE_M, DEFAULT_OMEGAS
 from tools.mission_file import load_mission
 from tools.progress import Progress, Rate, clock
@@ -695,8 +695,7 @@ def cmd_up(args) -> int:
               file=sys.stderr)
         return 2
     ports = StackPorts(args.sim_port, gcs_bind, gcs_remote, api_bind, api_remote, args.zenoh_port)
-    mode = (["--realtime", "--speed", str(args.speed)] if not args.lockstep else
-            ["--max-speed", str(args.max_speed)] if args.max_speed is not None else [])
+    mode = pace_arguments(args.lockstep, args.speed, args.max_speed)
     stopping = []
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
     with Stack(args.out, ports, names=names, spacing_m=args.spacing) as stack:

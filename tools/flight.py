@@ -23,7 +23,7 @@ from quadpath_interfaces.mavlink import SPIN_US
 from quadpath_interfaces.signing import load_key_file
 from sitl.sensor_profile import load_sensor_profile
 from sitl.wind import make_wind
-from tools.launch import Stack, StackPorts
+from tools.launch import Stack, StackPorts, pace_arguments
 from tools.metrics import fleet_metrics, flight_metrics
 from tools.mission_file import load_mission, upload_mission
 from tools.recording import API_TLOG
@@ -167,8 +167,7 @@ def fly(cfg: FlightConfig, run_dir: Path, progress=None, ports: StackPorts | Non
         for f in ("truth.bin", "guidance.json", "autopilot.json", "estimate.bin", "gcs.tlog"))
     for stale in (summary, *truth, *record, *ap_summary, *estimate):
         stale.unlink(missing_ok=True)
-    mode = (["--realtime", "--speed", str(cfg.speed)] if not cfg.lockstep else
-            ["--max-speed", str(cfg.max_speed)] if cfg.max_speed is not None else [])
+    mode = pace_arguments(cfg.lockstep, cfg.speed, cfg.max_speed)
     expected = expected_sim_time(cfg)
     max_sim = cfg.max_sim_time_s or max(900.0, 3.0 * expected)
     paced_s = expected / cfg.max_speed * 2 + 60 if cfg.max_speed is not None else 0.0  # a slow-motion ceiling

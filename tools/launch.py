@@ -134,6 +134,13 @@ class StackPorts:
         return f"tcp/{LOOPBACK}:{self.zenoh}"
 
 
+def pace_arguments(lockstep: bool, speed: float, max_speed: float | None) -> list[str]:
+    """The simulator's pace options: real time at ``speed``, or lockstep capped at ``max_speed`` (or not)."""
+    if not lockstep:
+        return ["--realtime", "--speed", str(speed)]
+    return [] if max_speed is None else ["--max-speed", str(max_speed)]
+
+
 def exit_status(returncode: int | None) -> str:
     """A return code as a user reads it: "exit 0", "exit 2", "killed by SIGKILL"."""
     if returncode is None:

@@ -392,7 +392,7 @@ def start_stack(run_dir: Path, *, airframe: str | None = None, wind: str = "none
     from sitl.sensor_profile import load_sensor_profile
     from sitl.wind import check_wind_spec
     from tools.flight import ESTIMATORS, check_ends, estimate_params, settle_tolerances
-    from tools.launch import Stack
+    from tools.launch import Stack, pace_arguments
 
     check_wind_spec(wind)  # ValueError naming the spellings (none, paper, constant:N,E[,D], dryden[:W20[,HEADING]])
     load_sensor_profile(sensors)  # ValueError naming what is wrong with it
@@ -413,7 +413,7 @@ def start_stack(run_dir: Path, *, airframe: str | None = None, wind: str = "none
     stack = Stack(run_dir, log_level=log_level)
     session = None
     try:
-        mode = [] if lockstep else ["--realtime", "--speed", str(speed)]
+        mode = pace_arguments(lockstep, speed, None)
         limits = [] if max_sim_time_s is None else ["--max-sim-time", str(max_sim_time_s)]
         sitl = stack.start_sitl("--spawn", f"{north},{east},{down}", "--spawn-yaw-deg", str(spawn_yaw_deg),
                                 "--airframe", airframe, "--wind", wind, "--seed", str(int(seed)),
